@@ -1,0 +1,232 @@
+"""A subscription as an async iterator, bridged from Zenoh's callback thread.
+
+The Zenoh callback only appends the sample to a bounded buffer and wakes the event loop when
+the consumer is waiting and no wake-up is pending: one `call_soon_threadsafe` per batch, not
+per sample. Decoding happens on the consumer side; a sample that fails to decode is counted,
+logged (rate-limited) and skipped, and the subscription goes on.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import enum
+import logging
+import threading
+import time
+from typing import Any, Generic, TypeVar
+
+from .errors import BrickworkError, DecodeError
+from .messages import Message, decode
+
+M = TypeVar("M", bound=Message)
+
+
+class Policy(enum.Enum):
+    """What a full subscription queue does with the next sample."""
+
+    KEEP_LATEST = "keep_latest"  # conflate: the consumer always gets the newest sample only
+    DROP_OLDEST = "drop_oldest"  # FIFO of maxsize, overflow evicts the oldest
+    BLOCK = "block"  # FIFO of maxsize, the Zenoh thread waits (back-pressure)
+
+
+class SubscriptionClosed(BrickworkError):
+    """The subscription (or its node) was closed while waiting."""
+
+
+class Received(Generic[M]):
+    """A decoded sample with its metadata."""
+
+    __slots__ = ("msg", "key", "timestamp", "receive_time")
+
+    def __init__(self, msg: M, key: str, timestamp: Any, receive_time: float) -> None:
+        self.msg = msg
+        self.key = key
+        self.timestamp = timestamp
+        self.receive_time = receive_time
+
+
+class _RateLimitedLog:
+    def __init__(self, log: logging.Logger, period: float = 5.0) -> None:
+        self._log = log
+        self._period = period
+        self._last = -1e9
+        self._suppressed = 0
+
+    def warning(self, msg: str) -> None:
+        now = time.monotonic()
+        if now - self._last >= self._period:
+            extra = f" ({self._suppressed} more suppressed)" if self._suppressed else ""
+            self._log.warning(msg + extra)
+            self._last = now
+            self._suppressed = 0
+        else:
+            self._suppressed += 1
+
+
+class Subscription(Generic[M]):
+    """Typed, bounded subscription. Iterate it with `async for`, or `await recv()`."""
+
+    def __init__(
+        self,
+        key: str,
+        msg_type: type[M],
+        loop: asyncio.AbstractEventLoop,
+        maxsize: int,
+        policy: Policy,
+        log: logging.Logger,
+    ) -> None:
+        if maxsize < 1:
+            raise ValueError("maxsize must be >= 1")
+        self.key = key
+        self.msg_type = msg_type
+        self.maxsize = 1 if policy is Policy.KEEP_LATEST else maxsize
+        self.policy = policy
+        self._loop = loop
+        self._buf: collections.deque[Any] = collections.deque()
+        self._lock = threading.Lock()
+        self._not_full = threading.Condition(self._lock)
+        self._waiter: asyncio.Future[None] | None = None
+        self._wake_pending = False
+        self._closed = False
+        self._zenoh_sub: Any = None
+        self.received = 0
+        self.dropped = 0
+        self.decode_errors = 0
+        self._bad_log = _RateLimitedLog(log)
+
+    # -- Zenoh thread ---------------------------------------------------------------------
+    def _on_sample(self, sample: Any) -> None:
+        wake = False
+        with self._lock:
+            if self._closed:
+                return
+            buf = self._buf
+            if len(buf) >= self.maxsize:
+                if self.policy is Policy.BLOCK:
+                    while len(buf) >= self.maxsize and not self._closed:
+                        self._not_full.wait(0.1)
+                    if self._closed:
+                        return
+                else:
+                    buf.popleft()
+                    self.dropped += 1
+            buf.append(sample)
+            self.received += 1
+            if self._waiter is not None and not self._wake_pending:
+                self._wake_pending = True
+                wake = True
+        if wake:
+            try:
+                self._loop.call_soon_threadsafe(self._wake)
+            except RuntimeError:  # loop already closed during shutdown
+                pass
+
+    # -- event loop -----------------------------------------------------------------------
+    def _wake(self) -> None:
+        self._wake_pending = False
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(None)
+
+    def _pop(self) -> Any:
+        with self._lock:
+            if not self._buf:
+                return None
+            sample = self._buf.popleft()
+            if self.policy is Policy.BLOCK:
+                self._not_full.notify()
+            return sample
+
+    def _decode(self, sample: Any) -> M | None:
+        try:
+            return decode(sample.payload.to_bytes(), str(sample.encoding), self.msg_type)
+        except DecodeError as exc:
+            self.decode_errors += 1
+            self._bad_log.warning(f"{self.key}: dropped a bad sample on {sample.key_expr}: {exc}")
+            return None
+
+    async def recv_sample(self, timeout: float | None = None) -> Any:
+        """The next raw Zenoh sample (not decoded)."""
+        deadline = None if timeout is None else self._loop.time() + timeout
+        while True:
+            sample = self._pop()
+            if sample is not None:
+                return sample
+            if self._closed:
+                raise SubscriptionClosed(f"{self.key}: subscription closed")
+            fut = self._loop.create_future()
+            with self._lock:
+                if self._buf:
+                    continue
+                self._waiter = fut
+            try:
+                if deadline is None:
+                    await fut
+                else:
+                    remaining = deadline - self._loop.time()
+                    if remaining <= 0:
+                        raise TimeoutError(f"{self.key}: nothing received within {timeout:g} s")
+                    try:
+                        await asyncio.wait_for(fut, remaining)
+                    except TimeoutError:
+                        if self._buf:
+                            continue
+                        raise TimeoutError(
+                            f"{self.key}: nothing received within {timeout:g} s"
+                        ) from None
+            finally:
+                with self._lock:
+                    self._waiter = None
+
+    async def recv_full(self, timeout: float | None = None) -> Received[M]:
+        """The next sample that decodes, with key, Zenoh timestamp and receive time."""
+        while True:
+            sample = await self.recv_sample(timeout)
+            msg = self._decode(sample)
+            if msg is not None:
+                return Received(msg, str(sample.key_expr), sample.timestamp, time.time())
+
+    async def recv(self, timeout: float | None = None) -> M:
+        """The next message that decodes. Raises TimeoutError after `timeout` seconds."""
+        while True:
+            sample = await self.recv_sample(timeout)
+            msg = self._decode(sample)
+            if msg is not None:
+                return msg
+
+    def latest(self) -> M | None:
+        """The newest buffered message, without waiting (None if nothing new)."""
+        last = None
+        with self._lock:
+            while self._buf:
+                last = self._buf.popleft()
+            if self.policy is Policy.BLOCK:
+                self._not_full.notify_all()
+        return None if last is None else self._decode(last)
+
+    def __aiter__(self) -> Subscription[M]:
+        return self
+
+    async def __anext__(self) -> M:
+        try:
+            return await self.recv()
+        except SubscriptionClosed:
+            raise StopAsyncIteration from None
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._not_full.notify_all()
+            w = self._waiter
+        if self._zenoh_sub is not None:
+            try:
+                self._zenoh_sub.undeclare()
+            except Exception:  # session already closed
+                pass
+            self._zenoh_sub = None
+        if w is not None and not w.done():
+            try:
+                self._loop.call_soon_threadsafe(self._wake)
+            except RuntimeError:
+                pass
