@@ -16,8 +16,10 @@ import threading
 import time
 from typing import Any, Generic, TypeVar
 
+import msgspec
+
 from .errors import BrickworkError, DecodeError
-from .messages import Message, decode
+from .messages import MSGPACK, Message, decode
 
 M = TypeVar("M", bound=Message)
 
@@ -28,6 +30,9 @@ class Policy(enum.Enum):
     KEEP_LATEST = "keep_latest"  # conflate: the consumer always gets the newest sample only
     DROP_OLDEST = "drop_oldest"  # FIFO of maxsize, overflow evicts the oldest
     BLOCK = "block"  # FIFO of maxsize, the Zenoh thread waits (back-pressure)
+
+
+_TIMEOUT = object()
 
 
 class SubscriptionClosed(BrickworkError):
@@ -88,35 +93,51 @@ class Subscription(Generic[M]):
         self._not_full = threading.Condition(self._lock)
         self._waiter: asyncio.Future[None] | None = None
         self._wake_pending = False
+        self._producer_waiting = False
         self._closed = False
         self._zenoh_sub: Any = None
         self.received = 0
         self.dropped = 0
         self.decode_errors = 0
         self._bad_log = _RateLimitedLog(log)
+        self._fast_encoding = f"{MSGPACK};{msg_type.__schema__}"
+        self._fast_decoder = msgspec.msgpack.Decoder(msg_type)
 
     # -- Zenoh thread ---------------------------------------------------------------------
+    # Lock-free on the hot path: deque append/popleft are atomic, and the consumer publishes
+    # its waiter *before* re-checking the buffer, so a sample is never left without a wake-up.
     def _on_sample(self, sample: Any) -> None:
-        wake = False
-        with self._lock:
-            if self._closed:
-                return
-            buf = self._buf
-            if len(buf) >= self.maxsize:
-                if self.policy is Policy.BLOCK:
+        if self._closed:
+            return
+        buf = self._buf
+        if len(buf) >= self.maxsize:
+            if self.policy is Policy.BLOCK:
+                with self._not_full:
+                    self._producer_waiting = True
                     while len(buf) >= self.maxsize and not self._closed:
                         self._not_full.wait(0.1)
-                    if self._closed:
-                        return
-                else:
+                    self._producer_waiting = False
+                if self._closed:
+                    return
+            else:
+                try:
                     buf.popleft()
                     self.dropped += 1
-            buf.append(sample)
-            self.received += 1
-            if self._waiter is not None and not self._wake_pending:
-                self._wake_pending = True
-                wake = True
-        if wake:
+                except IndexError:  # the consumer emptied it meanwhile
+                    pass
+        # Copy out of Zenoh's buffers now: holding Sample objects pins receive/SHM buffers.
+        buf.append(
+            (
+                sample.payload.to_bytes(),
+                str(sample.encoding),
+                sample.key_expr,
+                sample.timestamp,
+                sample.kind,
+            )
+        )
+        self.received += 1
+        if self._waiter is not None and not self._wake_pending:
+            self._wake_pending = True
             try:
                 self._loop.call_soon_threadsafe(self._wake)
             except RuntimeError:  # loop already closed during shutdown
@@ -130,54 +151,66 @@ class Subscription(Generic[M]):
             w.set_result(None)
 
     def _pop(self) -> Any:
-        with self._lock:
-            if not self._buf:
-                return None
-            sample = self._buf.popleft()
-            if self.policy is Policy.BLOCK:
-                self._not_full.notify()
-            return sample
-
-    def _decode(self, sample: Any) -> M | None:
         try:
-            return decode(sample.payload.to_bytes(), str(sample.encoding), self.msg_type)
+            sample = self._buf.popleft()
+        except IndexError:
+            return None
+        if self._producer_waiting:
+            with self._not_full:
+                self._not_full.notify()
+        return sample
+
+    def _decode(self, item: tuple[Any, ...]) -> M | None:
+        payload, encoding = item[0], item[1]
+        try:
+            if encoding == self._fast_encoding:
+                try:
+                    return self._fast_decoder.decode(payload)
+                except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+                    raise DecodeError(f"{self.msg_type.__schema__}: {exc}") from None
+            return decode(payload, encoding, self.msg_type)
         except DecodeError as exc:
             self.decode_errors += 1
-            self._bad_log.warning(f"{self.key}: dropped a bad sample on {sample.key_expr}: {exc}")
+            self._bad_log.warning(f"{self.key}: dropped a bad sample on {item[2]}: {exc}")
             return None
 
+    @staticmethod
+    def _expire(fut: asyncio.Future[Any]) -> None:
+        if not fut.done():
+            fut.set_result(_TIMEOUT)
+
     async def recv_sample(self, timeout: float | None = None) -> Any:
-        """The next raw Zenoh sample (not decoded)."""
-        deadline = None if timeout is None else self._loop.time() + timeout
+        """The next raw item, not decoded: (payload, encoding, key_expr, timestamp, kind)."""
+        buf = self._buf
+        loop = self._loop
+        deadline = None if timeout is None else loop.time() + timeout
         while True:
-            sample = self._pop()
-            if sample is not None:
-                return sample
+            if buf:
+                sample = self._pop()
+                if sample is not None:
+                    return sample
             if self._closed:
                 raise SubscriptionClosed(f"{self.key}: subscription closed")
-            fut = self._loop.create_future()
-            with self._lock:
-                if self._buf:
-                    continue
-                self._waiter = fut
-            try:
-                if deadline is None:
-                    await fut
-                else:
-                    remaining = deadline - self._loop.time()
-                    if remaining <= 0:
-                        raise TimeoutError(f"{self.key}: nothing received within {timeout:g} s")
-                    try:
-                        await asyncio.wait_for(fut, remaining)
-                    except TimeoutError:
-                        if self._buf:
-                            continue
-                        raise TimeoutError(
-                            f"{self.key}: nothing received within {timeout:g} s"
-                        ) from None
-            finally:
-                with self._lock:
+            fut = loop.create_future()
+            self._waiter = fut
+            if buf:  # arrived between the check and publishing the waiter
+                self._waiter = None
+                continue
+            handle = None
+            if deadline is not None:
+                remaining = deadline - loop.time()
+                if remaining <= 0:
                     self._waiter = None
+                    raise TimeoutError(f"{self.key}: nothing received within {timeout:g} s")
+                handle = loop.call_later(remaining, self._expire, fut)
+            try:
+                result = await fut
+            finally:
+                self._waiter = None
+                if handle is not None:
+                    handle.cancel()
+            if result is _TIMEOUT and not buf:
+                raise TimeoutError(f"{self.key}: nothing received within {timeout:g} s")
 
     async def recv_full(self, timeout: float | None = None) -> Received[M]:
         """The next sample that decodes, with key, Zenoh timestamp and receive time."""
@@ -185,12 +218,14 @@ class Subscription(Generic[M]):
             sample = await self.recv_sample(timeout)
             msg = self._decode(sample)
             if msg is not None:
-                return Received(msg, str(sample.key_expr), sample.timestamp, time.time())
+                return Received(msg, str(sample[2]), sample[3], time.time())
 
     async def recv(self, timeout: float | None = None) -> M:
         """The next message that decodes. Raises TimeoutError after `timeout` seconds."""
         while True:
-            sample = await self.recv_sample(timeout)
+            sample = self._pop() if self._buf else None
+            if sample is None:
+                sample = await self.recv_sample(timeout)
             msg = self._decode(sample)
             if msg is not None:
                 return msg
@@ -198,10 +233,13 @@ class Subscription(Generic[M]):
     def latest(self) -> M | None:
         """The newest buffered message, without waiting (None if nothing new)."""
         last = None
-        with self._lock:
-            while self._buf:
+        while self._buf:
+            try:
                 last = self._buf.popleft()
-            if self.policy is Policy.BLOCK:
+            except IndexError:
+                break
+        if self.policy is Policy.BLOCK:
+            with self._not_full:
                 self._not_full.notify_all()
         return None if last is None else self._decode(last)
 
@@ -215,10 +253,10 @@ class Subscription(Generic[M]):
             raise StopAsyncIteration from None
 
     def close(self) -> None:
-        with self._lock:
-            self._closed = True
+        self._closed = True
+        with self._not_full:
             self._not_full.notify_all()
-            w = self._waiter
+        w = self._waiter
         if self._zenoh_sub is not None:
             try:
                 self._zenoh_sub.undeclare()

@@ -1,0 +1,180 @@
+"""Raw zenoh-python (callback subscriber) against the runtime (typed publisher -> async
+subscription), same process, same session settings, for 100-byte and 1 MB payloads.
+
+Last line: one JSON object with raw_/rt_ msgs/s and median latency for both sizes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import statistics
+import sys
+import threading
+import time
+
+import zenoh
+
+from runtime import Message, Node, Policy
+from runtime.node import zenoh_config
+from runtime.testing import free_tcp_endpoint, loopback_config
+
+
+class Blob(Message):
+    __schema__ = "bench.Blob"
+    seq: int
+    t: float
+    data: bytes
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def raw_throughput(size: int, n: int) -> float:
+    ep = free_tcp_endpoint()
+    a = zenoh.open(zenoh_config(loopback_config(listen=[ep])))
+    b = zenoh.open(zenoh_config(loopback_config(connect=[ep])))
+    try:
+        done = threading.Event()
+        count = [0, 0.0]
+
+        def cb(sample: zenoh.Sample) -> None:
+            sample.payload.to_bytes()
+            count[0] += 1
+            if count[0] == 1:
+                count[1] = time.perf_counter()
+            if count[0] == n:
+                done.set()
+
+        sub = b.declare_subscriber("bench/raw", cb)
+        time.sleep(0.3)
+        pub = a.declare_publisher("bench/raw", congestion_control=zenoh.CongestionControl.BLOCK)
+        payload = bytes(size)
+        for _ in range(n):
+            pub.put(payload)
+        done.wait(60)
+        rate = (count[0] - 1) / (time.perf_counter() - count[1])
+        sub.undeclare()
+        return rate
+    finally:
+        b.close()
+        a.close()
+
+
+def raw_latency(size: int, n: int) -> list[float]:
+    ep = free_tcp_endpoint()
+    a = zenoh.open(zenoh_config(loopback_config(listen=[ep])))
+    b = zenoh.open(zenoh_config(loopback_config(connect=[ep])))
+    try:
+        got = threading.Event()
+        stamp = [0.0]
+
+        def cb(sample: zenoh.Sample) -> None:
+            sample.payload.to_bytes()
+            stamp[0] = time.perf_counter()
+            got.set()
+
+        sub = b.declare_subscriber("bench/rawlat", cb)
+        time.sleep(0.3)
+        pub = a.declare_publisher("bench/rawlat", express=True)
+        payload = bytes(size)
+        lat = []
+        for _ in range(n):
+            got.clear()
+            t0 = time.perf_counter()
+            pub.put(payload)
+            got.wait(5)
+            lat.append((stamp[0] - t0) * 1e6)
+        sub.undeclare()
+        return lat
+    finally:
+        b.close()
+        a.close()
+
+
+async def rt_throughput(size: int, n: int) -> float:
+    ep = free_tcp_endpoint()
+    async with (
+        Node.open(loopback_config(listen=[ep]), name="pub") as a,
+        Node.open(loopback_config(connect=[ep]), name="sub") as b,
+    ):
+        sub = b.subscribe("bench/rt", Blob, maxsize=4096, policy=Policy.BLOCK)
+        await asyncio.sleep(0.3)
+        pub = a.publisher("bench/rt", Blob, block=True)
+        payload = bytes(size)
+
+        def produce() -> None:
+            for i in range(n):
+                pub.put(Blob(seq=i, t=0.0, data=payload))
+
+        th = threading.Thread(target=produce)
+        th.start()
+        await sub.recv(timeout=30)
+        t0 = time.perf_counter()
+        got = 1
+        while got < n:
+            await sub.recv(timeout=30)
+            got += 1
+        rate = (n - 1) / (time.perf_counter() - t0)
+        th.join()
+        return rate
+
+
+async def rt_latency(size: int, n: int) -> list[float]:
+    ep = free_tcp_endpoint()
+    async with (
+        Node.open(loopback_config(listen=[ep]), name="pub") as a,
+        Node.open(loopback_config(connect=[ep]), name="sub") as b,
+    ):
+        sub = b.subscribe("bench/rtlat", Blob, maxsize=16)
+        await asyncio.sleep(0.3)
+        pub = a.publisher("bench/rtlat", Blob, express=True)
+        payload = bytes(size)
+        lat = []
+        for i in range(n):
+            t0 = time.perf_counter()
+            pub.put(Blob(seq=i, t=t0, data=payload))
+            await sub.recv(timeout=5)
+            lat.append((time.perf_counter() - t0) * 1e6)
+        return lat
+
+
+def p(values: list[float], q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, int(q * len(s)))]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true", help="print only the JSON line on stdout")
+    ap.add_argument("--n-small", type=int, default=200_000)
+    ap.add_argument("--n-large", type=int, default=2_000)
+    ap.add_argument("--n-lat", type=int, default=2_000)
+    ap.add_argument("--repeat", type=int, default=3, help="best of N for throughput")
+    args = ap.parse_args()
+    out: dict[str, float] = {}
+    for label, size, n in (("100B", 100, args.n_small), ("1MB", 1_000_000, args.n_large)):
+        raw = max(raw_throughput(size, n) for _ in range(args.repeat))
+        rt = max(asyncio.run(rt_throughput(size, n)) for _ in range(args.repeat))
+        _log(f"{label}: raw {raw:,.0f} msg/s, runtime {rt:,.0f} msg/s (ratio {rt / raw:.2f})")
+        rl = raw_latency(size, args.n_lat)
+        tl = asyncio.run(rt_latency(size, args.n_lat))
+        _log(
+            f"{label}: latency p50 raw {statistics.median(rl):.0f} us, runtime "
+            f"{statistics.median(tl):.0f} us; p99 raw {p(rl, 0.99):.0f} us, runtime {p(tl, 0.99):.0f} us"
+        )
+        out[f"raw_{label}_msgs_s"] = round(raw)
+        out[f"rt_{label}_msgs_s"] = round(rt)
+        out[f"raw_{label}_p50_us"] = round(statistics.median(rl), 1)
+        out[f"rt_{label}_p50_us"] = round(statistics.median(tl), 1)
+        out[f"raw_{label}_p99_us"] = round(p(rl, 0.99), 1)
+        out[f"rt_{label}_p99_us"] = round(p(tl, 0.99), 1)
+    out["rt_raw_ratio_100B"] = round(out["rt_100B_msgs_s"] / out["raw_100B_msgs_s"], 3)
+    out["rt_raw_ratio_1MB"] = round(out["rt_1MB_msgs_s"] / out["raw_1MB_msgs_s"], 3)
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
