@@ -188,8 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     """Console entry: one-line errors, never a traceback for a user error."""
     try:
         _load_runtime_verbs()
-    except ImportError:
-        pass  # TODO(issue 3): inspect_cli lands with record/replay
+    except ImportError as exc:
+        _missing["runtime:inspect"] = str(exc)
     _load_plugins()
     try:
         rc = app(args=argv, standalone_mode=False)

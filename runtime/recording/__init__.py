@@ -1,0 +1,1 @@
+"""Record Zenoh traffic to MCAP, play it back, read and mend MCAP files."""
