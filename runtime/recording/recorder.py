@@ -28,6 +28,7 @@ class RecorderStats:
     written: int = 0
     dropped: int = 0
     bytes_in: int = 0
+    bytes_out: int = 0
     undecodable: int = 0
 
 
@@ -188,6 +189,7 @@ class Recorder:
             except Exception:
                 self.stats.undecodable += 1
                 data = json.dumps({"undecodable_msgpack_base64": _b64(payload)}).encode()
+        self.stats.bytes_out += len(data)
         self._writer.add_message(
             cid,
             log_time=recv_ns,
