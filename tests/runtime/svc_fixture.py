@@ -34,3 +34,7 @@ class Echo(Service):
     async def shutdown(self) -> None:
         print(f"echo shutdown after {self.n} ticks", flush=True)
         await asyncio.sleep(0)
+
+
+class Echo2(Echo):
+    name = "echo2"

@@ -118,3 +118,47 @@ def test_sigterm_shuts_down_cleanly_within_two_seconds_and_notifies_systemd(tmp_
     assert elapsed < 2.0, f"shutdown took {elapsed:.2f} s"
     assert "echo shutdown after" in out
     assert "STOPPING=1" in got
+
+
+def test_up_runs_shared_and_own_process_services_and_stops_them(tmp_path):
+    ep = free_tcp_endpoint("127.0.0.2")
+    cfg = tmp_path / "up.toml"
+    cfg.write_text(
+        f"""
+[runtime]
+robot = "testbot"
+[zenoh]
+listen = ["tcp/127.0.0.1:0"]
+connect = ["{ep}"]
+[services.echo]
+use = "svc_fixture:Echo"
+[services.echo2]
+use = "svc_fixture:Echo2"
+process = "own"
+stream = "echo2/tick"
+"""
+    )
+
+    async def go():
+        async with Node.open(loopback_config(listen=[ep]), name="observer") as obs:
+            env = dict(os.environ, PYTHONPATH=str(HERE))
+            proc = subprocess.Popen(
+                [*BRICKWORK, "up", str(cfg)],
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            try:
+                await wait_for(lambda: _has(obs, "testbot/echo"), 20, "echo")
+                await wait_for(lambda: _has(obs, "testbot/echo2"), 20, "echo2 (own process)")
+                proc.send_signal(signal.SIGTERM)
+                out, err = proc.communicate(timeout=15)
+                assert proc.returncode == 0, err
+                assert out.count("echo shutdown after") == 2
+                await wait_for(lambda: _gone(obs, "testbot/echo2"), 15, "echo2 to vanish")
+            finally:
+                proc.kill()
+                proc.wait()
+
+    asyncio.run(go())
