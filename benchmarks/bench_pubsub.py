@@ -1,5 +1,10 @@
 """Raw zenoh-python (callback subscriber) against the runtime (typed publisher -> async
-subscription), same process, same session settings, for 100-byte and 1 MB payloads.
+subscription), same session settings, for 100-byte and 1 MB payloads.
+
+Throughput: a publisher in its own spawned process sends N messages as fast as it can (congestion
+control BLOCK); the receiving process counts them (raw: in the Zenoh callback; runtime: through
+the async subscription, decoded). Latency: one message at a time between two sessions of one
+process, put to receipt.
 
 Last line: one JSON object with raw_/rt_ msgs/s and median latency for both sizes.
 """
@@ -9,6 +14,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import multiprocessing as mp
 import statistics
 import sys
 import threading
@@ -32,10 +38,48 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _publisher(ep: str, size: int, n: int, typed: bool, ready, go) -> None:  # noqa: ANN001
+    """Runs in its own (spawned) process, so the receiving side is measured alone."""
+    if typed:
+        asyncio.run(_typed_publisher(ep, size, n, ready, go))
+        return
+    s = zenoh.open(zenoh_config(loopback_config(connect=[ep])))
+    try:
+        pub = s.declare_publisher("bench/tp", congestion_control=zenoh.CongestionControl.BLOCK)
+        payload = bytes(size)
+        ready.set()
+        go.wait()
+        for _ in range(n):
+            pub.put(payload)
+        time.sleep(0.5)
+    finally:
+        s.close()
+
+
+async def _typed_publisher(ep: str, size: int, n: int, ready, go) -> None:  # noqa: ANN001
+    async with Node.open(loopback_config(connect=[ep]), name="pub") as node:
+        pub = node.publisher("bench/tp", Blob, block=True)
+        payload = bytes(size)
+        ready.set()
+        await asyncio.to_thread(go.wait)
+        for i in range(n):
+            pub.put(Blob(seq=i, t=0.0, data=payload))
+        await asyncio.sleep(0.5)
+
+
+def _spawn_publisher(ep: str, size: int, n: int, typed: bool):  # noqa: ANN202
+    ctx = mp.get_context("spawn")
+    ready, go = ctx.Event(), ctx.Event()
+    proc = ctx.Process(target=_publisher, args=(ep, size, n, typed, ready, go))
+    proc.start()
+    if not ready.wait(60):
+        raise RuntimeError("publisher process did not start")
+    return proc, go
+
+
 def raw_throughput(size: int, n: int) -> float:
     ep = free_tcp_endpoint()
-    a = zenoh.open(zenoh_config(loopback_config(listen=[ep])))
-    b = zenoh.open(zenoh_config(loopback_config(connect=[ep])))
+    b = zenoh.open(zenoh_config(loopback_config(listen=[ep])))
     try:
         done = threading.Event()
         count = [0, 0.0]
@@ -48,19 +92,35 @@ def raw_throughput(size: int, n: int) -> float:
             if count[0] == n:
                 done.set()
 
-        sub = b.declare_subscriber("bench/raw", cb)
-        time.sleep(0.3)
-        pub = a.declare_publisher("bench/raw", congestion_control=zenoh.CongestionControl.BLOCK)
-        payload = bytes(size)
-        for _ in range(n):
-            pub.put(payload)
-        done.wait(60)
+        sub = b.declare_subscriber("bench/tp", cb)
+        proc, go = _spawn_publisher(ep, size, n, typed=False)
+        time.sleep(0.5)
+        go.set()
+        done.wait(120)
         rate = (count[0] - 1) / (time.perf_counter() - count[1])
+        proc.join(30)
         sub.undeclare()
         return rate
     finally:
         b.close()
-        a.close()
+
+
+async def rt_throughput(size: int, n: int) -> float:
+    ep = free_tcp_endpoint()
+    async with Node.open(loopback_config(listen=[ep]), name="sub") as b:
+        sub = b.subscribe("bench/tp", Blob, maxsize=4096, policy=Policy.BLOCK)
+        proc, go = _spawn_publisher(ep, size, n, typed=True)
+        await asyncio.sleep(0.5)
+        go.set()
+        await sub.recv(timeout=60)
+        t0 = time.perf_counter()
+        got = 1
+        while got < n:
+            await sub.recv(timeout=60)
+            got += 1
+        rate = (n - 1) / (time.perf_counter() - t0)
+        await asyncio.to_thread(proc.join, 30)
+        return rate
 
 
 def raw_latency(size: int, n: int) -> list[float]:

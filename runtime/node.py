@@ -167,9 +167,18 @@ class Node:
         return pub
 
     def subscribe(
-        self, key: str, msg_type: type[M], *, maxsize: int = 16, policy: Policy = Policy.DROP_OLDEST
+        self,
+        key: str,
+        msg_type: type[M],
+        *,
+        maxsize: int = 16,
+        policy: Policy = Policy.DROP_OLDEST,
+        metadata: bool = False,
     ) -> Subscription[M]:
-        sub: Subscription[M] = Subscription(key, msg_type, self.loop, maxsize, policy, self.log)
+        """Typed subscription; `metadata=True` keeps each sample's key, timestamp and kind."""
+        sub: Subscription[M] = Subscription(
+            key, msg_type, self.loop, maxsize, policy, self.log, metadata
+        )
         sub._zenoh_sub = self.session.declare_subscriber(key, sub._on_sample)
         self._subs.append(sub)
         return sub
@@ -318,7 +327,7 @@ class Node:
         """Presence changes as raw samples: kind PUT = appeared, DELETE = vanished."""
         sel = keys.join(keys.presence(self.namespace, robot, "*"), "**")
         sub: Subscription[Any] = Subscription(
-            sel, Message, self.loop, 256, Policy.DROP_OLDEST, self.log
+            sel, Message, self.loop, 256, Policy.DROP_OLDEST, self.log, metadata=True
         )
         sub._zenoh_sub = self.session.liveliness().declare_subscriber(
             sel, sub._on_sample, history=True

@@ -80,6 +80,7 @@ class Subscription(Generic[M]):
         maxsize: int,
         policy: Policy,
         log: logging.Logger,
+        metadata: bool = False,
     ) -> None:
         if maxsize < 1:
             raise ValueError("maxsize must be >= 1")
@@ -87,6 +88,7 @@ class Subscription(Generic[M]):
         self.msg_type = msg_type
         self.maxsize = 1 if policy is Policy.KEEP_LATEST else maxsize
         self.policy = policy
+        self.metadata = metadata
         self._loop = loop
         self._buf: collections.deque[Any] = collections.deque()
         self._lock = threading.Lock()
@@ -171,7 +173,9 @@ class Subscription(Generic[M]):
             return decode(payload, encoding, self.msg_type)
         except DecodeError as exc:
             self.decode_errors += 1
-            self._bad_log.warning(f"{self.key}: dropped a bad sample on {item[2]}: {exc}")
+            self._bad_log.warning(
+                f"{self.key}: dropped a bad sample on {item[2] or self.key}: {exc}"
+            )
             return None
 
     @staticmethod
@@ -213,12 +217,13 @@ class Subscription(Generic[M]):
                 raise TimeoutError(f"{self.key}: nothing received within {timeout:g} s")
 
     async def recv_full(self, timeout: float | None = None) -> Received[M]:
-        """The next sample that decodes, with key, Zenoh timestamp and receive time."""
+        """The next sample that decodes, with key, Zenoh timestamp and receive time
+        (key and timestamp need `subscribe(..., metadata=True)`)."""
         while True:
             sample = await self.recv_sample(timeout)
             msg = self._decode(sample)
             if msg is not None:
-                return Received(msg, str(sample[2]), sample[3], time.time())
+                return Received(msg, sample[2] or self.key, sample[3], time.time())
 
     async def recv(self, timeout: float | None = None) -> M:
         """The next message that decodes. Raises TimeoutError after `timeout` seconds."""

@@ -3,14 +3,19 @@ keeps everything up to the damage when it is not (the Python mcap package has no
 
 from __future__ import annotations
 
+import io
 import os
+import struct
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import CRCValidationError, StreamReader
 
 from ..errors import BrickworkError
 
@@ -49,6 +54,56 @@ def check_magic(path: Path) -> int:
     return size
 
 
+class Msg:
+    """A message record read from a chunk (the fields of mcap.records.Message)."""
+
+    __slots__ = ("channel_id", "sequence", "log_time", "publish_time", "data")
+
+    def __init__(
+        self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes
+    ) -> None:
+        self.channel_id = channel_id
+        self.sequence = sequence
+        self.log_time = log_time
+        self.publish_time = publish_time
+        self.data = data
+
+
+_MSG_HEAD = struct.Struct("<HIQQ")
+_REC_HEAD = struct.Struct("<BQ")
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x03, 0x04, 0x05
+_zstd = zstandard.ZstdDecompressor()
+
+
+def _chunk_records(chunk: Chunk, validate_crc: bool) -> list[Schema | Channel | Msg]:
+    """Split a chunk with struct instead of the reader's per-field Python reads (about 10x
+    faster on streams of small messages, which is what replay mostly is)."""
+    if chunk.compression == "zstd":
+        data = _zstd.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        import lz4.frame
+
+        data = lz4.frame.decompress(chunk.data)
+    if validate_crc and chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise CRCValidationError(chunk.uncompressed_crc, zlib.crc32(data), chunk)
+    out: list[Schema | Channel | Msg] = []
+    mv = memoryview(data)
+    pos, end = 0, len(data)
+    while pos < end:
+        op, length = _REC_HEAD.unpack_from(mv, pos)
+        body = pos + 9
+        if op == _OP_MESSAGE:
+            cid, seq, log_t, pub_t = _MSG_HEAD.unpack_from(mv, body)
+            out.append(Msg(cid, seq, log_t, pub_t, bytes(mv[body + 22 : body + length])))
+        elif op in (_OP_CHANNEL, _OP_SCHEMA):
+            stream = ReadDataStream(io.BytesIO(bytes(mv[body : body + length])))
+            out.append(Channel.read(stream) if op == _OP_CHANNEL else Schema.read(stream))
+        pos = body + length
+    return out
+
+
 class _Counting:
     def __init__(self, f) -> None:  # noqa: ANN001
         self.f = f
@@ -84,17 +139,13 @@ def scan(
         )
         try:
             for rec in reader.records:
-                records = (
-                    breakup_chunk(rec, validate_crc=validate_crcs)
-                    if isinstance(rec, Chunk)
-                    else [rec]
-                )
+                records = _chunk_records(rec, validate_crcs) if isinstance(rec, Chunk) else [rec]
                 for r in records:
                     if isinstance(r, Schema):
                         res.schemas[r.id] = r
                     elif isinstance(r, Channel):
                         res.channels[r.id] = r
-                    elif isinstance(r, Message):
+                    elif isinstance(r, Msg | Message):
                         ch = res.channels.get(r.channel_id)
                         if ch is None:
                             continue

@@ -73,6 +73,7 @@ class Player:
         self.progress = progress
         self.should_stop = should_stop or (lambda: False)
         self._pubs: dict[int, tuple[zenoh.Publisher, zenoh.Encoding]] = {}
+        self._keys: dict[int, str | None] = {}
         self._filters = [zenoh.KeyExpr(k) for k in options.topics]
 
     def _wanted(self, key: str) -> bool:
@@ -117,7 +118,9 @@ class Player:
             if msg.log_time < first_log + offset_ns:
                 stats.skipped += 1
                 continue
-            key = topic_to_key(channel.topic)
+            key = self._keys.get(channel.id, "")
+            if key == "":
+                key = self._keys[channel.id] = topic_to_key(channel.topic)
             if key is None:
                 if channel.topic not in stats.missing_keys:
                     stats.missing_keys.append(channel.topic)
