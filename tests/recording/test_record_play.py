@@ -190,6 +190,13 @@ def test_loop_repeats_until_stopped(tmp_path):
     assert st.published >= 3 * read_info(path).messages
 
 
+def wait_ready(proc: subprocess.Popen) -> None:
+    """The recorder says `recording … -> FILE` once it subscribes; then let declarations spread."""
+    line = proc.stderr.readline()
+    assert line.startswith("recording "), line
+    time.sleep(0.5)
+
+
 def test_sigkill_mid_record_loses_at_most_the_last_second(tmp_path):
     ep = free_tcp_endpoint()
     out = tmp_path / "killed.mcap"
@@ -201,7 +208,7 @@ def test_sigkill_mid_record_loses_at_most_the_last_second(tmp_path):
                 stderr=subprocess.PIPE,
                 text=True,
             )
-            await asyncio.sleep(2.0)
+            await asyncio.to_thread(wait_ready, proc)
             pub = node.publisher("bw/test/reading", Reading, block=True)
             t0 = time.monotonic()
             n = 0
@@ -242,7 +249,7 @@ def test_sigterm_finishes_the_file_cleanly(tmp_path):
             proc = subprocess.Popen(
                 [*CLI, "record", "-o", str(out), "-e", ep], stderr=subprocess.PIPE, text=True
             )
-            await asyncio.sleep(2.0)
+            await asyncio.to_thread(wait_ready, proc)
             pub = node.publisher("bw/test/reading", Reading, block=True)
             for i in range(100):
                 pub.put(Reading(seq=i, value=0.0))
