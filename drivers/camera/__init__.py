@@ -1,0 +1,1 @@
+"""Cameras through OpenCV VideoCapture (device, file or URL), with optional 16-bit depth."""

@@ -1,0 +1,1 @@
+"""Hub-motor drives (ODrive): an interface and its simulated implementation."""

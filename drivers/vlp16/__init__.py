@@ -1,0 +1,1 @@
+"""Velodyne VLP-16: UDP receiver, numpy packet decoder, revolution assembly."""

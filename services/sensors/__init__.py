@@ -1,0 +1,1 @@
+"""Sensor services: the VLP-16 LiDAR and OpenCV cameras."""

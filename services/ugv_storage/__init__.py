@@ -1,0 +1,1 @@
+"""The UGV brick storage: layout core and the storage service."""
