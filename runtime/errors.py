@@ -36,8 +36,11 @@ class RemoteError(BrickworkError):
 class RpcTimeout(BrickworkError):
     """No reply arrived within the timeout (or nobody serves the key)."""
 
-    def __init__(self, key: str, timeout: float) -> None:
-        super().__init__(f"{key}: no reply within {timeout:g} s (is the service running?)")
+    def __init__(self, key: str, timeout: float, nobody: bool = False) -> None:
+        if nobody:
+            super().__init__(f"{key}: no service answered (is it running?)")
+        else:
+            super().__init__(f"{key}: no reply within {timeout:g} s (is the service running?)")
         self.key = key
         self.timeout = timeout
 

@@ -73,8 +73,11 @@ def record_cmd(
     ] = 0.0,
 ) -> None:
     """Record Zenoh traffic to MCAP (zstd chunks, flushed every second)."""
+    from .messages import load_plugins
     from .recording.recorder import Recorder
 
+    for problem in load_plugins():
+        print(f"warning: message types not loaded: {problem}", file=sys.stderr)
     session, cfg = _session(config, connect)
     ns = cfg.runtime.namespace
     keys_ = key_exprs or [f"{ns}/**"]

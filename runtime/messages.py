@@ -39,6 +39,20 @@ class Message(msgspec.Struct, kw_only=True):
         _REGISTRY[cls.__schema__] = cls
 
 
+def load_plugins() -> list[str]:
+    """Import the message modules the layers above declare (entry points `brickwork.messages`),
+    so tools such as the recorder know every schema. Returns the modules that failed."""
+    from importlib.metadata import entry_points
+
+    failed = []
+    for ep in entry_points(group="brickwork.messages"):
+        try:
+            ep.load()
+        except ImportError as exc:
+            failed.append(f"{ep.value}: {exc}")
+    return failed
+
+
 def registry() -> dict[str, type[Message]]:
     """Schema name -> message type, for every message type imported so far."""
     return dict(_REGISTRY)

@@ -255,6 +255,7 @@ class Node:
         self, key: str, request: Message, resp_type: type[R], *, timeout: float = 5.0
     ) -> R:
         """Call the RPC served on `key`; raises RemoteError, RpcTimeout or DecodeError."""
+        t_start = self.loop.time()
         fut: asyncio.Future[Any] = self.loop.create_future()
 
         def settle(value: Any) -> None:
@@ -278,8 +279,8 @@ class Node:
             reply = await asyncio.wait_for(fut, timeout + 0.5)
         except TimeoutError:
             raise RpcTimeout(key, timeout) from None
-        if reply is None:
-            raise RpcTimeout(key, timeout)
+        if reply is None:  # the query finished with no reply: nobody serves the key
+            raise RpcTimeout(key, timeout, nobody=self.loop.time() - t_start < timeout * 0.9)
         if reply.ok is not None:
             s = reply.ok
             return decode(s.payload.to_bytes(), str(s.encoding), resp_type)

@@ -52,7 +52,7 @@ def test_rpc_result_remote_error_and_timeout():
             assert "negative input -1" in str(err.value)
             with pytest.raises(RpcTimeout, match="bw/test/rpc/slow"):
                 await client.call("bw/test/rpc/slow", Req(x=1), Resp, timeout=0.3)
-            with pytest.raises(RpcTimeout, match="bw/test/rpc/nobody"):
+            with pytest.raises(RpcTimeout, match="bw/test/rpc/nobody: no service answered"):
                 await client.call("bw/test/rpc/nobody", Req(x=1), Resp, timeout=0.3)
 
     asyncio.run(go())
