@@ -94,7 +94,8 @@ def bench_bricks(seed: int, n_frames: int, K: Intrinsics, cam: CameraModel) -> d
         over = rng.uniform(0.2, 0.6) if rng.uniform() < 0.2 else 0.0
         frame = render(scene, T, K, seed=seed * 100000 + i, overexposure=over)
         c0, w0 = time.thread_time(), time.perf_counter()
-        res = pipe.process(frame.rgb)
+        up_cam = T[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # the autopilot's attitude
+        res = pipe.process(frame.rgb, None, up_cam)
         cpu_ms.append((time.thread_time() - c0) * 1e3)
         wall_ms.append((time.perf_counter() - w0) * 1e3)
         reasons.update(res.reasons)
@@ -236,7 +237,8 @@ def write_pictures(out_dir: str, seed: int, K: Intrinsics, cam: CameraModel) -> 
     T_cam_marker[:3, :3] = cv2.Rodrigues(np.array([np.pi, 0.0, 0.0]))[0]
     T_cam_marker[:3, 3] = (0.0, 0.3, 1.0)
     rgb = draw.paint_marker(frame.rgb, T_cam_marker, cam, MarkerParams())  # the sim has no gripper
-    res = BrickPipeline(cam, PipelineParams()).process(rgb, frame.depth)
+    up = T[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+    res = BrickPipeline(cam, PipelineParams()).process(rgb, frame.depth, up)
     cv2.imwrite(str(out / "1_gripper_marker.png"), draw.draw_gripper(rgb, res, cam))
     cv2.imwrite(str(out / "2_patches.png"), draw.draw_segmentation(res))
     cv2.imwrite(str(out / "3_bricks.png"), draw.draw_detections(rgb, res, cam))
@@ -246,7 +248,8 @@ def write_pictures(out_dir: str, seed: int, K: Intrinsics, cam: CameraModel) -> 
     for k in range(8):
         Tk = _roll(T, rng.uniform(-0.3, 0.3), rng.uniform(-0.8, 0.8, 2))
         f = render(scene, Tk, K, seed=seed + k)
-        r = BrickPipeline(cam, PipelineParams(use_marker=False)).process(f.rgb, f.depth)
+        up = Tk[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        r = BrickPipeline(cam, PipelineParams(use_marker=False)).process(f.rgb, f.depth, up)
         seen |= _fully_in_view(scene, Tk, K, f)
         ms = [Measurement(*to_world(d, Tk), d.type, "down") for d in r.detections]
         tracker.update(0.1 * k, ms)

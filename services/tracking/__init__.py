@@ -1,0 +1,1 @@
+"""Multi-hypothesis tracking of bricks in the world frame (filterpy Kalman filters)."""

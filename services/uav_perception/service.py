@@ -1,0 +1,260 @@
+"""The UAV perception service: three cameras in, brick detections and the wall out.
+
+Subscribes `<cam>/image` (foxglove.CompressedImage, or RawImage with `image_schema =
+"raw"`) and `<cam>/depth` (foxglove.RawImage, 16UC1 mm or 32FC1 m) of each camera, and
+the UAV pose (`flight/tf`, foxglove.FrameTransform world -> body). Publishes one
+`perception/bricks` message per camera frame and `perception/wall` at `wall_hz`.
+A frame that cannot be used (undecodable, black, no calibration, ...) is published with
+no detections and `skipped` set, counted, and logged at most every `log_every_s`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections import Counter
+
+import msgspec
+import numpy as np
+
+from runtime import ConfigError, Policy, Service
+from runtime.foxglove import CompressedImage, FrameTransform, RawImage
+from runtime.messages import Time
+from services.uav_perception.camera import CameraModel
+from services.uav_perception.images import decode_depth, decode_rgb
+from services.uav_perception.messages import (
+    BrickDetectionMsg,
+    BrickDetections,
+    WallMsg,
+    WallSegmentMsg,
+)
+from services.uav_perception.pipeline import BrickPipeline, PipelineParams, to_world
+from services.uav_perception.wall import localise_wall
+from services.uav_perception.wall_lines import DepthView
+
+# Camera mounts on the body (FLU): down looks down (image up = forward), the side
+# cameras look left and right with the image's down along the body's down.
+_MOUNTS = {
+    "camera_down": [0, -1, 0, 0, -1, 0, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1],
+    "camera_left": [1, 0, 0, 0, 0, 0, 1, 0.1, 0, -1, 0, 0, 0, 0, 0, 1],
+    "camera_right": [-1, 0, 0, 0, 0, 0, -1, -0.1, 0, -1, 0, 0, 0, 0, 0, 1],
+}
+
+
+class CameraEntry(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    name: str  # key node of its topics: <ns>/<robot>/<name>/image and /depth
+    width: int = 1280
+    height: int = 720
+    fx: float = 910.0  # 0 = not calibrated: its frames are skipped
+    fy: float = 910.0
+    cx: float = 640.0
+    cy: float = 360.0
+    dist: list[float] = msgspec.field(default_factory=list)
+    mount: list[float] = msgspec.field(default_factory=list)  # 16 values T_body_cam; [] = default
+
+
+def _default_cameras() -> list[CameraEntry]:
+    return [CameraEntry(name=n) for n in ("camera_down", "camera_left", "camera_right")]
+
+
+class UavPerceptionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    cameras: list[CameraEntry] = msgspec.field(default_factory=_default_cameras)
+    image_schema: str = "compressed"  # or "raw"
+    pose_key: str = "flight/tf"
+    bricks_key: str = "perception/bricks"
+    wall_key: str = "perception/wall"
+    down_camera: str = "camera_down"  # its depth gives the ground height
+    wall_prior: list[float] = msgspec.field(default_factory=lambda: [8.0, 12.0, 0.0])
+    geofence: list[list[float]] = msgspec.field(default_factory=list)  # world xy polygon
+    wall_hz: float = 2.0
+    use_marker: bool = True
+    log_every_s: float = 5.0
+
+
+def _mat(values: list[float], where: str) -> np.ndarray:
+    T = np.asarray(values, np.float64)
+    if T.shape != (16,) or not np.all(np.isfinite(T)):
+        raise ConfigError(f"{where}: expected 16 finite numbers (row-major 4x4), got {values}")
+    return T.reshape(4, 4)
+
+
+def camera_model(entry: CameraEntry) -> CameraModel | None:
+    """The entry's calibration, or None when it has none (fx or fy <= 0)."""
+    mount = _mat(entry.mount or _MOUNTS.get(entry.name, list(np.eye(4).ravel())), entry.name)
+    if entry.fx <= 0 or entry.fy <= 0:
+        return None
+    return CameraModel(
+        entry.width, entry.height, entry.fx, entry.fy, entry.cx, entry.cy, tuple(entry.dist), mount
+    )
+
+
+def transform_matrix(tf: FrameTransform) -> np.ndarray:
+    q = tf.rotation
+    x, y, z, w = q.x, q.y, q.z, q.w
+    n = x * x + y * y + z * z + w * w
+    s = 2.0 / n if n > 0 else 0.0
+    T = np.eye(4)
+    T[:3, :3] = [
+        [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+        [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
+        [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
+    ]
+    T[:3, 3] = [tf.translation.x, tf.translation.y, tf.translation.z]
+    return T
+
+
+class UavPerceptionService(Service):
+    name = "uav_perception"
+    Config = UavPerceptionConfig
+
+    def __init__(self, node, config: UavPerceptionConfig) -> None:  # noqa: ANN001
+        super().__init__(node, config)
+        if config.image_schema not in ("compressed", "raw"):
+            raise ConfigError(
+                f"services.uav_perception.image_schema: expected 'compressed' or 'raw', "
+                f"got {config.image_schema!r}"
+            )
+        if len(config.wall_prior) != 3:
+            raise ConfigError("services.uav_perception.wall_prior: expected [x, y, yaw]")
+        self.models = {c.name: camera_model(c) for c in config.cameras}
+        params = PipelineParams(use_marker=config.use_marker)
+        self.pipes = {n: BrickPipeline(m, params) for n, m in self.models.items()}
+        self.geofence = np.asarray(config.geofence, float) if config.geofence else None
+        self.wall_pose = tuple(float(v) for v in config.wall_prior)
+        self.depth: dict[str, np.ndarray] = {}
+        self.T_world_body: np.ndarray | None = None
+        self.counts: Counter[str] = Counter()
+        self._last_log = -1e9
+
+    async def setup(self) -> None:
+        n = self.node
+        self.bricks_pub = n.publisher(n.key(self.config.bricks_key), BrickDetections)
+        self.wall_pub = n.publisher(n.key(self.config.wall_key), WallMsg)
+        img_type = CompressedImage if self.config.image_schema == "compressed" else RawImage
+        self.image_subs = {
+            c: n.subscribe(n.key(c, "image"), img_type, maxsize=1, policy=Policy.KEEP_LATEST)
+            for c in self.pipes
+        }
+        self.depth_subs = {
+            c: n.subscribe(n.key(c, "depth"), RawImage, maxsize=1, policy=Policy.KEEP_LATEST)
+            for c in self.pipes
+        }
+        self.pose_sub = n.subscribe(
+            n.key(self.config.pose_key), FrameTransform, maxsize=1, policy=Policy.KEEP_LATEST
+        )
+        if self.geofence is None:
+            self.log.warning("no geofence configured: wall candidates are not checked against one")
+
+    async def run(self) -> None:
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(self._follow_pose())
+            for c in self.pipes:
+                tg.create_task(self._follow_depth(c))
+                tg.create_task(self._camera_loop(c))
+            tg.create_task(self._wall_loop())
+
+    def _count(self, reason: str) -> None:
+        self.counts[reason] += 1
+        now = self.node.clock.now()
+        if now - self._last_log >= self.config.log_every_s:
+            self._last_log = now
+            self.log.warning(f"frames or candidates dropped so far: {dict(self.counts)}")
+
+    async def _follow_pose(self) -> None:
+        async for tf in self.pose_sub:
+            self.T_world_body = transform_matrix(tf)
+
+    async def _follow_depth(self, cam: str) -> None:
+        async for msg in self.depth_subs[cam]:
+            depth, why = decode_depth(msg)
+            if depth is None:
+                self._count(f"{cam}:{why}")
+                self.depth.pop(cam, None)
+            else:
+                self.depth[cam] = depth
+
+    async def _camera_loop(self, cam: str) -> None:
+        async for msg in self.image_subs[cam]:
+            try:
+                out = await asyncio.to_thread(self.process, cam, msg)
+            except Exception as exc:  # noqa: BLE001 - a bad frame must not end the service
+                self.log.exception(f"{cam}: frame failed: {type(exc).__name__}: {exc}")
+                out = BrickDetections(timestamp=msg.timestamp, camera=cam, skipped="internal_error")
+                self._count(f"{cam}:internal_error")
+            self.bricks_pub.put(out)
+
+    def process(self, cam: str, msg: CompressedImage | RawImage) -> BrickDetections:
+        """One camera frame to a detections message (runs off the event loop)."""
+        out = BrickDetections(timestamp=msg.timestamp, camera=cam, frame_id=msg.frame_id)
+        rgb, why = decode_rgb(msg)
+        if rgb is None:
+            out.skipped = why or "undecodable_image"
+            self._count(f"{cam}:{out.skipped}")
+            return out
+        model = self.models[cam]
+        T_wb = self.T_world_body
+        T_wc = None if T_wb is None or model is None else T_wb @ model.T_body_cam
+        up_cam = None if T_wc is None else T_wc[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        res = self.pipes[cam].process(rgb, self.depth.get(cam), up_cam)
+        out.reasons = dict(res.reasons)
+        if res.skipped:
+            out.skipped = res.skipped
+            self._count(f"{cam}:{res.skipped}")
+            return out
+        if T_wc is None and res.detections:
+            self._count(f"{cam}:no_pose")
+        for d in res.detections:
+            m = BrickDetectionMsg(
+                type=d.type.value,
+                corners_px=d.corners.ravel().tolist(),
+                T_cam_brick=d.T_cam_brick.ravel().tolist(),
+                cov_cam=d.cov_cam.ravel().tolist(),
+                yaw_sigma=d.yaw_sigma,
+                reproj_px=d.reproj_px,
+            )
+            if T_wc is not None:
+                p, cov, yaw, _ = to_world(d, T_wc)
+                m.in_world, m.position, m.cov_world, m.yaw = (
+                    True,
+                    p.tolist(),
+                    cov.ravel().tolist(),
+                    yaw,
+                )
+            out.detections.append(m)
+        return out
+
+    async def _wall_loop(self) -> None:
+        async for _ in self.node.clock.every(1.0 / self.config.wall_hz):
+            try:
+                msg = await asyncio.to_thread(self.wall_once)
+            except Exception as exc:  # noqa: BLE001 - bad depth must not end the service
+                self.log.exception(f"wall localisation failed: {type(exc).__name__}: {exc}")
+                self._count("wall:internal_error")
+                continue
+            if msg is not None:
+                self.wall_pub.put(msg)
+
+    def wall_once(self) -> WallMsg | None:
+        """Localise the wall from the latest depth of every camera; None without a pose."""
+        T_wb = self.T_world_body
+        if T_wb is None:
+            return None
+        views, down = [], None
+        for cam, depth in list(self.depth.items()):
+            model = self.models.get(cam)
+            if model is None or depth.shape != (model.height, model.width):
+                continue
+            view = DepthView(depth, model, T_wb @ model.T_body_cam)
+            views.append(view)
+            if cam == self.config.down_camera:
+                down = view
+        est = localise_wall(views, self.wall_pose, self.geofence, down=down)  # type: ignore[arg-type]
+        msg = WallMsg(timestamp=Time.from_seconds(self.node.clock.now()), reasons=dict(est.reasons))
+        if est.pose is not None:
+            self.wall_pose = est.pose
+            msg.found = True
+        msg.x, msg.y, msg.yaw = self.wall_pose
+        msg.segments = [
+            WallSegmentMsg(start=a.tolist(), end=b.tolist(), model_index=k)
+            for a, b, k in est.centrelines
+        ]
+        return msg
