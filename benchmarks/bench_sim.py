@@ -3,7 +3,8 @@ one 1280 x 720 RGB + depth frame of the UAV pile scene, one world step with a he
 stored brick.
 
 Last line: one JSON object with vlp16_rev_ms, rgbd_frame_ms, world_step_us (medians), and
-the minima as *_min; the machine is shared, so the minimum is the better estimate of cost.
+the minima as *_min and the process CPU time as *_cpu_ms; the machine is shared, so the
+minimum is the better estimate of cost.
 """
 
 from __future__ import annotations
@@ -21,13 +22,17 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _time(fn, n: int) -> list[float]:
+def _time(fn, n: int, cpu: list[float] | None = None) -> list[float]:
+    """Wall time per call; `cpu` gets the process CPU time per call (all threads), which a
+    shared machine's load inflates less than wall time."""
     fn()  # warm caches (textures, noise pools, BVH)
     out = []
     for _ in range(n):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         out.append(time.perf_counter() - t)
+        if cpu is not None:
+            cpu.append(time.process_time() - c)
     return out
 
 
@@ -48,13 +53,15 @@ def main() -> int:
     sim = Vlp16Sim(scene, seed=0)
     n_packets = len(sim.packets(T))
     _log(f"vlp16: {n_packets} packets per revolution, {len(sim.points(T))} points")
-    lidar = _time(lambda: sim.packets(T), args.repeat)
+    lidar_cpu: list[float] = []
+    lidar = _time(lambda: sim.packets(T), args.repeat, lidar_cpu)
     _log(f"vlp16_rev_ms median {1e3 * statistics.median(lidar):.2f}")
 
     pile, T_cam = scenes.uav_pile_view(0, 3.0)
     K = Intrinsics()
     seeds = iter(range(10**6))
-    rgbd = _time(lambda: render_rgbd(pile, T_cam, K, seed=next(seeds)), args.repeat)
+    rgbd_cpu: list[float] = []
+    rgbd = _time(lambda: render_rgbd(pile, T_cam, K, seed=next(seeds)), args.repeat, rgbd_cpu)
     _log(f"rgbd_frame_ms median {1e3 * statistics.median(rgbd):.2f}")
 
     world = WorldState(scenes.ugv_pile_scene(1))
@@ -80,6 +87,8 @@ def main() -> int:
         "vlp16_rev_ms_min": round(1e3 * min(lidar), 3),
         "rgbd_frame_ms_min": round(1e3 * min(rgbd), 3),
         "world_step_us_min": round(1e6 * min(steps), 2),
+        "vlp16_rev_cpu_ms": round(1e3 * statistics.median(lidar_cpu), 3),
+        "rgbd_frame_cpu_ms": round(1e3 * statistics.median(rgbd_cpu), 3),
         "vlp16_packets_per_rev": n_packets,
     }
     print(json.dumps(result))

@@ -84,3 +84,19 @@ UAV_WALL_HEIGHT: Final = 1.7
 UAV_WALL_DEPTH: Final = 0.35
 MARKER_ARM_LENGTH: Final = 4.0
 MARKER_ARM_WIDTH: Final = 0.4
+
+# --- arena vocabulary (appended by the simulator; sim renders exactly these) -----------------
+# The L marker: two strips of MARKER_ARM_LENGTH x MARKER_ARM_WIDTH, magenta with a checker of
+# yellow squares (8 cm squares on a 16 cm pitch along each row, rows offset by 8 cm).
+MARKER_RGB: Final = (200, 40, 160)  # magenta
+MARKER_SQUARE_RGB: Final = (240, 220, 30)  # yellow
+MARKER_SQUARE_SIZE: Final = 0.08  # m
+MARKER_SQUARE_PITCH: Final = 0.16  # m
+# Marker frame: origin at the L's inner corner, x along the R/G/B arm, y along the orange arm,
+# z up; the strips lie at y in [-0.4, 0] (R/G/B arm) and x in [-0.4, 0] (orange arm). The UGV
+# wall stands centred on the strips, i.e. its bricks' centres are 0.2 m outside the inner edges,
+# the R/G/B layer running from x = 0 to 3.6 m and the two orange bricks from y = 0 to 3.6 m.
+UGV_WALL_CENTRE_OFFSET: Final = -0.2  # m, brick centre line in the marker frame (y, resp. x)
+# UAV wall: four segments in a W, neighbours at +-45 degrees to the wall's axis; 2 layers.
+UAV_WALL_SEGMENTS: Final = 4
+UAV_WALL_LAYERS: Final = 2
