@@ -105,6 +105,13 @@ def _check_known(data: dict[str, Any], cls: type, source: str, prefix: str) -> N
             )
 
 
+def _catalogue() -> dict[str, str]:
+    """Service name -> `module:Class` from the `brickwork.services` entry points."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep.value for ep in entry_points(group="brickwork.services")}
+
+
 def parse_config(data: dict[str, Any], source: str = "<memory>") -> RuntimeConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a table at the top level")
@@ -126,7 +133,7 @@ def parse_config(data: dict[str, Any], source: str = "<memory>") -> RuntimeConfi
         if not isinstance(table, dict):
             raise ConfigError(f"{source}: {where}: expected a table, got {type(table).__name__}")
         table = dict(table)
-        use = table.pop("use", None)
+        use = table.pop("use", None) or _catalogue().get(name)
         if not isinstance(use, str) or ":" not in use:
             raise ConfigError(
                 f"{source}: {where}.use: expected 'package.module:Class', got {use!r}"

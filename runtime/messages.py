@@ -33,10 +33,9 @@ class Message(msgspec.Struct, kw_only=True):
         schema = cls.__dict__.get("__schema__", "")
         if not schema:
             cls.__schema__ = f"{cls.__module__}.{cls.__qualname__}"
-        other = _REGISTRY.get(cls.__schema__)
-        if other is not None and other.__qualname__ != cls.__qualname__:
-            raise TypeError(f"schema name {cls.__schema__!r} used by {other} and {cls}")
-        _REGISTRY[cls.__schema__] = cls
+        # Two layers may mirror one wire type (a client's view of a service's message): the
+        # first registration names the schema for tools; decoding always uses the caller's type.
+        _REGISTRY.setdefault(cls.__schema__, cls)
 
 
 def load_plugins() -> list[str]:
