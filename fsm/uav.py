@@ -1,0 +1,457 @@
+"""The UAV mission machine (Lofty): search, grasp with the cone of descent, place on the wall.
+
+The basic cycle (Lenz et al. 2020, UAV "High-level Control"): fly to the last known pile pose
+and fly a search pattern until the brick the blueprint asks for next is tracked; grasp and
+lift it; fly to the target relative to the last known wall pose and find the wall segment;
+approach the projected place pose and place. Fallbacks: a failed grasp (retried, counted; a
+failed attempt took 12 s on average), a lost track, a dropped brick, a lost wall, a geofence
+refusal, low battery (return, land, swap, go on).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any, ClassVar
+
+import msgspec
+
+from fsm import interfaces as api
+from fsm.bricks import COLOUR, Status, pile_key
+from fsm.machine import MissionMachine, Row
+from runtime import RemoteError
+
+GROUPS: dict[str, list[str]] = {
+    "": ["idle", "done", "failed"],
+    "flight": ["takeoff", "return_home", "land", "swap_battery"],
+    "search": ["fly_to_pile", "search_pattern", "select_target"],
+    "grasp": ["approach", "descend", "lift", "check_grasp"],
+    "transport": ["fly_to_wall", "find_segment", "approach_place", "place", "verify_place"],
+    "fallback": [
+        "retry_grasp",
+        "lost_track",
+        "dropped_brick",
+        "lost_wall",
+        "geofence_refused",
+        "low_battery",
+    ],
+    "recover": ["check_status", "locate", "check_wall", "check_pile"],
+}
+FL, SE, GR, TR, F, R = "flight.", "search.", "grasp.", "transport.", "fallback.", "recover."
+TRANSITIONS: list[Row] = [
+    ("start", "idle", FL + "takeoff"),
+    ("airborne", FL + "takeoff", SE + "fly_to_pile"),
+    ("airborne_held", FL + "takeoff", TR + "fly_to_wall"),
+    ("airborne_verify", FL + "takeoff", R + "check_wall"),
+    ("airborne_check_pile", FL + "takeoff", R + "check_pile"),
+    ("arrived", SE + "fly_to_pile", SE + "search_pattern"),
+    ("seen", SE + "search_pattern", SE + "select_target"),
+    ("not_seen", SE + "search_pattern", SE + "search_pattern"),
+    ("target", SE + "select_target", GR + "approach"),
+    ("none", SE + "select_target", SE + "search_pattern"),
+    ("finished", SE + "select_target", FL + "return_home"),
+    ("above", GR + "approach", GR + "descend"),
+    ("touched", GR + "descend", GR + "lift"),
+    ("lifted", GR + "lift", GR + "check_grasp"),
+    ("held", GR + "check_grasp", TR + "fly_to_wall"),
+    ("missed", GR + "check_grasp", F + "retry_grasp"),
+    ("retry", F + "retry_grasp", GR + "approach"),
+    ("give_up", F + "retry_grasp", SE + "select_target"),
+    ("arrived", TR + "fly_to_wall", TR + "find_segment"),
+    ("dropped", TR + "fly_to_wall", F + "dropped_brick"),
+    ("found", TR + "find_segment", TR + "approach_place"),
+    ("lost", TR + "find_segment", F + "lost_wall"),
+    ("search", F + "lost_wall", TR + "find_segment"),
+    ("above", TR + "approach_place", TR + "place"),
+    ("released", TR + "place", TR + "verify_place"),
+    ("next", TR + "verify_place", SE + "fly_to_pile"),
+    ("missed", TR + "verify_place", F + "dropped_brick"),
+    ("look_again", TR + "verify_place", TR + "verify_place"),
+    ("search", F + "dropped_brick", SE + "fly_to_pile"),
+    ("lost_track", "*", F + "lost_track"),
+    ("search", F + "lost_track", SE + "search_pattern"),
+    ("geofence", "*", F + "geofence_refused"),
+    ("search", F + "geofence_refused", SE + "select_target"),
+    ("low_battery", "*", F + "low_battery"),
+    ("return", F + "low_battery", FL + "return_home"),
+    ("arrived", FL + "return_home", FL + "land"),
+    ("landed", FL + "land", FL + "swap_battery"),
+    ("finished", FL + "land", "done"),
+    ("charged", FL + "swap_battery", FL + "takeoff"),
+    ("wait", FL + "swap_battery", FL + "swap_battery"),
+    ("restart", "*", R + "check_status"),
+    ("checked", R + "check_status", R + "locate"),
+    ("resume_ground", R + "locate", FL + "swap_battery"),
+    ("resume_held", R + "locate", TR + "fly_to_wall"),
+    ("resume_verify", R + "locate", R + "check_wall"),
+    ("resume_check_pile", R + "locate", R + "check_pile"),
+    ("verified", R + "check_pile", SE + "fly_to_pile"),
+    ("look_again", R + "check_pile", R + "check_pile"),
+    ("resume_search", R + "locate", SE + "fly_to_pile"),
+    ("resume_finish", R + "locate", FL + "return_home"),
+    ("verified", R + "check_wall", SE + "fly_to_pile"),
+    ("look_again", R + "check_wall", R + "check_wall"),
+    ("abort", "*", "failed"),
+]
+
+SEARCH_PATTERN = [(0, 0), (4, 0), (4, 4), (0, 4), (-4, 4), (-4, 0), (-4, -4), (0, -4), (4, -4)]
+
+
+class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    home: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    pile: list[float] = msgspec.field(default_factory=lambda: [15.0, -10.0])  # last known pile x, y
+    wall: list[float] = msgspec.field(
+        default_factory=lambda: [25.0, 15.0, 1.7, 0.0]
+    )  # segment 1 origin
+    blueprint: list[str] = msgspec.field(
+        default_factory=lambda: [" ".join(["R", "R", "G", "B", "R", "G", "R"] * 3)] * 2
+    )
+    bricks: int = 0  # build only the first n slots (0 = the whole blueprint)
+    cruise_alt: float = 6.0
+    search_alt: float = 4.0
+    max_attempts: int = 3  # grasps of one brick before it is skipped
+    max_looks: int = 9  # search waypoints / wall looks in a row before giving up
+    low_battery: float = 0.25
+
+
+def uav_slots(cfg: UavMissionConfig) -> list[dict[str, Any]]:
+    """Blueprint -> wall slots in build order (bottom layer first), poses relative to the wall."""
+    from services.vocab import BRICK_LENGTH, BrickType
+
+    out = []
+    for layer, line in enumerate(reversed(cfg.blueprint)):
+        tokens = line.split()
+        for seg in range(len(tokens) // 7):
+            x = 4.5 * seg + 0.2
+            for i, tok in enumerate(tokens[7 * seg : 7 * seg + 7]):
+                length = BRICK_LENGTH[BrickType(tok)]
+                pose = [round(x + length / 2, 3), 0.0, 0.1 + 0.2 * layer, 0.0]
+                x += length + 0.057
+                out.append({"slot": f"U:{seg}:{layer}:{i}", "type": tok, "rel": pose})
+    return out[: cfg.bricks] if cfg.bricks else out
+
+
+def at_wall(wall: list[float], rel: list[float], dz: float = 0.0) -> list[float]:
+    return [wall[0] + rel[0], wall[1] + rel[1], wall[2] + rel[2] + dz, wall[3]]
+
+
+class UavMachine(MissionMachine):
+    robot: ClassVar[str] = "uav"
+    GROUPS = GROUPS
+    TRANSITIONS = TRANSITIONS
+
+    def __init__(
+        self, store: Any, link: Any, config: UavMissionConfig | None = None, **kw: Any
+    ) -> None:
+        self.cfg = config or UavMissionConfig()
+        self.plan = uav_slots(self.cfg)
+        super().__init__(store, link, **kw)
+
+    def initial_ctx(self) -> dict[str, Any]:
+        return {"mode": "search", "wp": 0, "looks": 0, "target": None, "verify": None, "tracks": [],
+                "wall": list(self.cfg.wall), "in_air": False, "grasped": False, "counters": {}}  # fmt: skip
+
+    def fault_event(self, state: str, exc: RemoteError) -> str | None:
+        kinds = {"LostTrack": "lost_track", "Geofence": "geofence"}
+        if exc.kind in kinds:
+            self.count(kinds[exc.kind])
+            return kinds[exc.kind]
+        return None
+
+    async def rpc(self, key: str, req: msgspec.Struct, resp: type) -> Any:
+        return await self.link.call(key, req, resp)
+
+    async def fly(self, key: str, req: msgspec.Struct, ok: str) -> str:
+        """A flight RPC; low battery preempts whatever was next."""
+        st = await self.rpc(key, req, api.FlightState)
+        if st.in_air and st.battery < self.cfg.low_battery and self.ctx["mode"] != "home":
+            return "low_battery"
+        return ok
+
+    def next_slot(self) -> dict[str, Any] | None:
+        placed = {b.slot for b in self.bricks.values() if b.status == Status.PLACED}
+        return next((s for s in self.plan if s["slot"] not in placed), None)
+
+    def target_brick(self) -> Any:
+        return self.bricks[self.ctx["target"]["brick"]]
+
+    def looked(self, event: str) -> str:
+        self.ctx["looks"] += 1
+        return "abort" if self.ctx["looks"] > self.cfg.max_looks else event
+
+    # ---- flight --------------------------------------------------------------------------
+    async def act_takeoff(self) -> str:
+        await self.rpc(api.TAKEOFF, api.Ascend(altitude=self.cfg.cruise_alt), api.FlightState)
+        self.ctx["in_air"] = True
+        if self.ctx["verify"] is not None:
+            return (
+                "airborne_verify"
+                if self.ctx["verify"]["where"] == "wall"
+                else "airborne_check_pile"
+            )
+        held = self.ctx["target"] is not None and self.target_brick().status == Status.HELD
+        return "airborne_held" if held else "airborne"
+
+    async def act_return_home(self) -> str:
+        self.ctx["mode"] = "home" if self.ctx["mode"] != "finish" else "finish"
+        h = self.cfg.home
+        return await self.fly(
+            api.FLY_TO, api.FlyTo(pose=[h[0], h[1], self.cfg.cruise_alt, h[3]]), "arrived"
+        )
+
+    async def act_land(self) -> str:
+        await self.rpc(api.LAND, api.Empty(), api.FlightState)
+        self.ctx["in_air"] = False
+        return "finished" if self.ctx["mode"] == "finish" else "landed"
+
+    async def act_swap_battery(self) -> str:
+        st = await self.rpc(api.FLIGHT_STATE, api.Empty(), api.FlightState)
+        if st.battery < 0.9:  # the crew swaps it during the reset that landing at home asks for
+            await asyncio.sleep(0.05)
+            return self.looked("wait")
+        self.ctx.update(mode="search", looks=0)
+        return "charged"
+
+    # ---- search --------------------------------------------------------------------------
+    async def act_fly_to_pile(self) -> str:
+        self.ctx.update(mode="search", wp=0, looks=0)
+        p = self.cfg.pile
+        return await self.fly(
+            api.FLY_TO, api.FlyTo(pose=[p[0], p[1], self.cfg.search_alt, 0.0]), "arrived"
+        )
+
+    async def act_search_pattern(self) -> str:
+        wp = SEARCH_PATTERN[self.ctx["wp"] % len(SEARCH_PATTERN)]
+        p = self.cfg.pile
+        ev = await self.fly(
+            api.FLY_TO, api.FlyTo(pose=[p[0] + wp[0], p[1] + wp[1], self.cfg.search_alt, 0.0]), "ok"
+        )
+        if ev != "ok":
+            return ev
+        since = self.link.now()
+        msg = await self.link.next_message(
+            api.TRACKS, api.BrickTracks, newer_than=since, timeout=2.0
+        )
+        self.ctx["tracks"] = msgspec.to_builtins(msg.tracks) if msg is not None else []
+        self.ctx["wp"] += 1
+        return "seen" if self.ctx["tracks"] else self.looked("not_seen")
+
+    async def act_select_target(self) -> str:
+        slot = self.next_slot()
+        if slot is None:
+            self.ctx["mode"] = "finish"
+            return "finished"
+        by_key = {b.key: b for b in self.bricks.values()}
+        options = []
+        for t in self.ctx["tracks"]:
+            b = by_key.get(pile_key(t["pose"]))
+            if t["type"] == slot["type"] and (
+                b is None or (b.status == Status.IN_PILE and b.attempts < self.cfg.max_attempts)
+            ):
+                options.append(t)
+        if not options:
+            self.ctx["tracks"] = []
+            return self.looked("none")
+        t = max(options, key=lambda t: (t["confidence"], -t["id"]))
+        key = pile_key(t["pose"])
+        b = by_key.get(key) or self.new_brick(key=key, type=t["type"], colour=COLOUR.get(t["type"], ""),
+                                              status=Status.IN_PILE, pose=tuple(t["pose"]),
+                                              pose_source="tracker", confidence=t["confidence"])  # fmt: skip
+        self.ctx.update(target={"brick": b.id, "slot": slot["slot"], "track": t["id"]}, looks=0)
+        return "target"
+
+    # ---- grasp ---------------------------------------------------------------------------
+    async def act_approach(self) -> str:
+        b = self.target_brick()
+        return await self.fly(
+            api.FLY_TO, api.FlyTo(pose=[b.pose[0], b.pose[1], 2.0, b.pose[3]]), "above"
+        )
+
+    async def act_descend(self) -> str:
+        b = self.target_brick()
+        req = api.Descend(
+            target=[b.pose[0], b.pose[1], b.pose[2] + 0.1, b.pose[3]],
+            track=self.ctx["target"]["track"],
+        )
+        # no low-battery preemption between touching a brick and checking the grasp: the
+        # machine must know what it holds before it flies anywhere
+        await self.rpc(api.DESCEND, req, api.FlightState)
+        return "touched"
+
+    async def act_lift(self) -> str:
+        await self.rpc(api.ASCEND, api.Ascend(altitude=3.0), api.FlightState)
+        return "lifted"
+
+    async def act_check_grasp(self) -> str:
+        g = await self.rpc(api.UAV_GRIPPER_STATE, api.Empty(), api.UavGripper)
+        if not g.grasped:
+            return "missed"
+        self.update(self.ctx["target"]["brick"], status=Status.HELD, pose_source="gripper")
+        self.count("picks")
+        return "held"
+
+    async def act_retry_grasp(self) -> str:
+        b = self.target_brick()
+        b = self.update(b.id, attempts=b.attempts + 1)
+        self.count("failed_grasps")
+        if b.attempts >= self.cfg.max_attempts:
+            self.update(b.id, status=Status.UNUSABLE)
+            self.ctx["target"] = None
+            return "give_up"
+        return "retry"
+
+    # ---- transport and place -------------------------------------------------------------
+    def slot_plan(self) -> dict[str, Any]:
+        return next(s for s in self.plan if s["slot"] == self.ctx["target"]["slot"])
+
+    async def act_fly_to_wall(self) -> str:
+        self.ctx["mode"] = "transport"
+        pose = at_wall(self.ctx["wall"], self.slot_plan()["rel"], 3.0)
+        ev = await self.fly(api.FLY_TO, api.FlyTo(pose=pose), "arrived")
+        g = await self.rpc(api.UAV_GRIPPER_STATE, api.Empty(), api.UavGripper)
+        return ev if g.grasped else "dropped"
+
+    async def act_find_segment(self) -> str:
+        w = await self.rpc(api.FIND_WALL, api.FindWall(guess=self.ctx["wall"]), api.WallSegment)
+        if not w.found:
+            return self.looked("lost")
+        self.ctx.update(wall=w.pose, looks=0)
+        return "found"
+
+    async def act_lost_wall(self) -> str:
+        self.count("lost_wall")
+        off = SEARCH_PATTERN[self.ctx["looks"] % len(SEARCH_PATTERN)]
+        w = self.cfg.wall
+        return await self.fly(
+            api.FLY_TO, api.FlyTo(pose=[w[0] + off[0], w[1] - 4 + off[1], 5.0, 0.0]), "search"
+        )
+
+    async def act_approach_place(self) -> str:
+        pose = at_wall(self.ctx["wall"], self.slot_plan()["rel"], 1.5)
+        return await self.fly(api.FLY_TO, api.FlyTo(pose=pose), "above")
+
+    async def act_place(self) -> str:
+        pose = at_wall(self.ctx["wall"], self.slot_plan()["rel"], 0.2)
+        ev = await self.fly(api.DESCEND, api.Descend(target=pose), "ok")
+        if ev != "ok":
+            return ev
+        await self.rpc(api.RELEASE, api.Empty(), api.UavGripper)
+        return "released"
+
+    async def act_verify_place(self) -> str:
+        t = self.ctx["target"]
+        await self.rpc(api.ASCEND, api.Ascend(altitude=self.ctx["wall"][2] + 2.0), api.FlightState)
+        w = await self.rpc(
+            api.FIND_WALL, api.FindWall(guess=self.ctx["wall"], slot=t["slot"]), api.WallSegment
+        )
+        if not w.found:
+            return self.looked("look_again")
+        if not w.slot_occupied:
+            return "missed"
+        self.update(t["brick"], status=Status.PLACED, slot=t["slot"], pose_source="wall_plan",
+                    pose=tuple(at_wall(self.ctx["wall"], self.slot_plan()["rel"])))  # fmt: skip
+        self.ctx.update(target=None, looks=0)
+        self.count("placed")
+        return "next"
+
+    # ---- fallbacks -----------------------------------------------------------------------
+    async def act_dropped_brick(self) -> str:
+        self.update(self.ctx["target"]["brick"], status=Status.DROPPED)
+        self.ctx["target"] = None
+        self.count("dropped")
+        return "search"
+
+    async def act_lost_track(self) -> str:
+        t = self.ctx["target"]
+        if t is not None and self.target_brick().status != Status.HELD:
+            self.ctx["target"] = None
+        await self.rpc(api.ASCEND, api.Ascend(altitude=self.cfg.search_alt), api.FlightState)
+        return "search"
+
+    async def act_geofence_refused(self) -> str:
+        t, v = self.ctx["target"], self.ctx["verify"]
+        if t is not None and self.target_brick().status == Status.HELD:
+            return "abort"  # the wall itself outside the fence: a setup error, never fly on
+        if t is not None:
+            self.update(t["brick"], status=Status.UNUSABLE)  # beyond the fence: leave it
+        elif v is not None and v["where"] == "pile":  # cannot even look at it: leave it
+            self.update(v["brick"], status=Status.UNUSABLE)
+            self.ctx["verify"] = None
+        self.ctx["target"] = None
+        self.ctx["wp"] += 1  # a search waypoint beyond the fence: the next one
+        return "search"
+
+    async def act_low_battery(self) -> str:
+        self.count("battery_swaps")
+        self.ctx["mode"] = "home"
+        return "return"
+
+    # ---- recovery ------------------------------------------------------------------------
+    async def act_check_status(self) -> str:
+        st = await self.rpc(api.FLIGHT_STATE, api.Empty(), api.FlightState)
+        g = await self.rpc(api.UAV_GRIPPER_STATE, api.Empty(), api.UavGripper)
+        self.ctx.update(in_air=st.in_air, grasped=g.grasped)
+        return "checked"
+
+    async def act_locate(self) -> str:
+        """Account for the one brick that may have moved since the last commit, then resume."""
+        t = self.ctx["target"]
+        if t is not None:
+            b = self.target_brick()
+            if self.ctx["grasped"]:
+                self.update(b.id, status=Status.HELD, pose_source="gripper")
+            elif b.status == Status.HELD:  # placed or dropped since: the wall will tell
+                self.ctx["verify"] = {"brick": b.id, "slot": t["slot"], "where": "wall"}
+                self.ctx["target"] = None
+            else:  # still in the pile, or grasped and then taken off by a reset: look
+                self.ctx["verify"] = {"brick": b.id, "where": "pile"}
+                self.ctx["target"] = None
+        if not self.ctx["in_air"]:
+            return "resume_ground"
+        if self.ctx["verify"] is not None:
+            return "resume_verify" if self.ctx["verify"]["where"] == "wall" else "resume_check_pile"
+        if self.ctx["target"] is not None:
+            return "resume_held"
+        return "resume_finish" if self.ctx["mode"] == "finish" else "resume_search"
+
+    async def act_check_pile(self) -> str:
+        v = self.ctx["verify"]
+        b = self.bricks[v["brick"]]
+        await self.rpc(
+            api.FLY_TO,
+            api.FlyTo(pose=[b.pose[0], b.pose[1], self.cfg.search_alt, 0.0]),
+            api.FlightState,
+        )
+        since = self.link.now()
+        msg = await self.link.next_message(
+            api.TRACKS, api.BrickTracks, newer_than=since, timeout=2.0
+        )
+        if msg is None:
+            return self.looked("look_again")
+        there = any(pile_key(t.pose) == b.key for t in msg.tracks)
+        if not there:
+            self.update(b.id, status=Status.DROPPED)
+        self.ctx.update(verify=None, looks=0)
+        return "verified"
+
+    async def act_check_wall(self) -> str:
+        v = self.ctx["verify"]
+        if v is None:
+            return "verified"
+        rel = next(s["rel"] for s in self.plan if s["slot"] == v["slot"])
+        await self.rpc(
+            api.FLY_TO, api.FlyTo(pose=at_wall(self.ctx["wall"], rel, 3.0)), api.FlightState
+        )
+        w = await self.rpc(
+            api.FIND_WALL, api.FindWall(guess=self.ctx["wall"], slot=v["slot"]), api.WallSegment
+        )
+        if not w.found:
+            return self.looked("look_again")
+        placed_here = any(
+            b.slot == v["slot"] and b.status == Status.PLACED for b in self.bricks.values()
+        )
+        if w.slot_occupied and not placed_here:
+            self.update(v["brick"], status=Status.PLACED, slot=v["slot"], pose_source="wall_view")
+        else:
+            self.update(v["brick"], status=Status.DROPPED)
+        self.ctx.update(verify=None, looks=0)
+        return "verified"
