@@ -154,34 +154,6 @@ def raw_latency(size: int, n: int) -> list[float]:
         a.close()
 
 
-async def rt_throughput(size: int, n: int) -> float:
-    ep = free_tcp_endpoint()
-    async with (
-        Node.open(loopback_config(listen=[ep]), name="pub") as a,
-        Node.open(loopback_config(connect=[ep]), name="sub") as b,
-    ):
-        sub = b.subscribe("bench/rt", Blob, maxsize=4096, policy=Policy.BLOCK)
-        await asyncio.sleep(0.3)
-        pub = a.publisher("bench/rt", Blob, block=True)
-        payload = bytes(size)
-
-        def produce() -> None:
-            for i in range(n):
-                pub.put(Blob(seq=i, t=0.0, data=payload))
-
-        th = threading.Thread(target=produce)
-        th.start()
-        await sub.recv(timeout=30)
-        t0 = time.perf_counter()
-        got = 1
-        while got < n:
-            await sub.recv(timeout=30)
-            got += 1
-        rate = (n - 1) / (time.perf_counter() - t0)
-        th.join()
-        return rate
-
-
 async def rt_latency(size: int, n: int) -> list[float]:
     ep = free_tcp_endpoint()
     async with (
