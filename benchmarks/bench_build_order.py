@@ -3,7 +3,12 @@
 greedy 5.5 +- 1.10, 5.63 +- 1.86 m).
 
 Both planners run on the same blueprints in one run. Runtime is the wall time of one
-blueprint's plan (layout + search), single thread. Also writes a runtime histogram PNG.
+blueprint's plan (layout + search), single thread; `opt_cpu_ms_*` is the same as process CPU
+time, which a shared machine disturbs less. Also writes a runtime histogram PNG.
+
+Extra keys: how many optimal plans drive back to a stand, and of those how many are worse
+(`norev_worse`) or impossible within two more stands (`norev_impossible`) when every stand
+may be used once, as in the paper's S subset of P.
 
     python benchmarks/bench_build_order.py --n 1000 --seed 2020 --json
 """
@@ -22,7 +27,9 @@ import numpy as np
 from services.planning.blueprint import random_blueprint
 from services.planning.build_order import optimal_plan
 from services.planning.config import PlannerConfig
+from services.planning.errors import PlanningError
 from services.planning.greedy import greedy_plan
+from services.planning.no_revisit import optimal_no_revisit_plan
 from services.planning.storage import lower_bound, plan_storage
 from services.planning.wall import build_wall
 
@@ -74,8 +81,7 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="progress to stderr, JSON last")
     ap.add_argument(
         "--png",
-        type=Path,
-        default=ROOT / "docs/planning/build_order_runtime.png",
+        default=str(ROOT / "docs/planning/build_order_runtime.png"),
         help="runtime histogram PNG ('' to skip)",
     )
     args = ap.parse_args()
@@ -88,12 +94,13 @@ def main() -> int:
     blueprints = [random_blueprint(rng) for _ in range(args.n)]
     for bp in blueprints[:20]:  # warm caches and numpy before timing
         optimal_plan(build_wall(bp, cfg))
-    opt_b, opt_d, opt_ms, gr_b, gr_d, gr_ms = [], [], [], [], [], []
-    worse, storage_moves, at_bound, revisits = 0, [], 0, 0
+    opt_b, opt_d, opt_ms, opt_cpu, gr_b, gr_d, gr_ms = [], [], [], [], [], [], []
+    worse, storage_moves, at_bound, revisits, norev_worse, norev_impossible = 0, [], 0, 0, 0, 0
     for j, bp in enumerate(blueprints):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         opt = optimal_plan(build_wall(bp, cfg))
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
+        opt_cpu.append((c1 - c0) * 1e3)
         gr = greedy_plan(build_wall(bp, cfg))
         t2 = time.perf_counter()
         opt_b.append(opt.n_stands)
@@ -105,7 +112,16 @@ def main() -> int:
         if (opt.n_stands, round(opt.distance, 9)) > (gr.n_stands, round(gr.distance, 9)):
             worse += 1
         xs = [s.x for s in opt.stands]
-        revisits += len(set(xs)) != len(xs)
+        if len(set(xs)) != len(xs):
+            revisits += 1
+            try:
+                strict = optimal_no_revisit_plan(build_wall(bp, cfg))
+                norev_worse += (strict.n_stands, round(strict.distance, 9)) > (
+                    opt.n_stands,
+                    round(opt.distance, 9),
+                )
+            except PlanningError:
+                norev_impossible += 1
         kinds = [b.kind for b in opt.order]
         st = plan_storage(kinds)
         storage_moves.append(st.moves)
@@ -127,19 +143,23 @@ def main() -> int:
         "greedy_d_std": round(float(np.std(gr_d)), 3),
         "greedy_ms_mean": round(float(np.mean(gr_ms)), 3),
         "opt_worse_than_greedy": worse,
+        "opt_cpu_ms_mean": round(float(np.mean(opt_cpu)), 3),
+        "opt_cpu_ms_max": round(float(np.max(opt_cpu)), 3),
         "opt_revisits_a_stand": revisits,
+        "norev_worse": norev_worse,
+        "norev_impossible": norev_impossible,
         "storage_moves_mean": round(float(np.mean(storage_moves)), 3),
         "storage_at_lower_bound": at_bound,
         "n": args.n,
         "seed": args.seed,
         "gap": args.gap,
     }
-    if str(args.png):
+    if args.png:
         title = (
             f"optimal build order, {args.n} blueprints (seed {args.seed}): "
             f"mean {ms.mean():.2f} ms, max {ms.max():.2f} ms"
         )
-        histogram_png(ms, args.png, title)
+        histogram_png(ms, Path(args.png), title)
         print(f"histogram: {args.png}", file=log)
     if not args.json:
         for k, v in out.items():

@@ -193,6 +193,8 @@ def test_loop_repeats_until_stopped(tmp_path):
 def wait_ready(proc: subprocess.Popen) -> None:
     """The recorder says `recording … -> FILE` once it subscribes; then let declarations spread."""
     line = proc.stderr.readline()
+    while line.startswith("warning: "):
+        line = proc.stderr.readline()
     assert line.startswith("recording "), line
     time.sleep(0.5)
 
