@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import sys
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -206,6 +207,15 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:  # a bug, not a user error: one line, the traceback on request
+        if os.environ.get("BRICKWORK_DEBUG"):
+            raise
+        print(
+            f"error: internal error: {type(exc).__name__}: {exc} "
+            "(run with BRICKWORK_DEBUG=1 for the traceback)",
+            file=sys.stderr,
+        )
+        return 70
     return rc if isinstance(rc, int) else 0
 
 
