@@ -164,6 +164,13 @@ def play_cmd(
             stats = Player(session, file, opts, should_stop=stop.is_set).run()
     finally:
         session.close()
+    if stats.unheard_keys:
+        shown = ", ".join(sorted(stats.unheard_keys)[:5])
+        more = f" and {len(stats.unheard_keys) - 5} more" if len(stats.unheard_keys) > 5 else ""
+        print(
+            f"warning: {file}: no subscriber for {shown}{more} (do these keys still exist?)",
+            file=sys.stderr,
+        )
     for topic in stats.missing_keys:
         print(
             f"warning: {file}: channel {topic!r} is not a valid Zenoh key; skipped", file=sys.stderr

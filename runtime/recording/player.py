@@ -37,6 +37,7 @@ class PlayStats:
     wall_seconds: float = 0.0
     scan: ScanResult | None = None
     missing_keys: list[str] = field(default_factory=list)
+    unheard_keys: list[str] = field(default_factory=list)
 
 
 def _encoding_of(channel) -> str:  # noqa: ANN001
@@ -94,6 +95,11 @@ class Player:
             stats.loops += 1
         stats.wall_seconds = time.monotonic() - t_wall0
         for pub, _ in self._pubs.values():
+            try:
+                if not pub.matching_status:  # nobody listens on this key any more
+                    stats.unheard_keys.append(str(pub.key_expr))
+            except Exception:
+                pass
             pub.undeclare()
         if clock_pub is not None:
             clock_pub.undeclare()

@@ -268,3 +268,38 @@ def test_sigterm_finishes_the_file_cleanly(tmp_path):
 
     with out.open("rb") as f:
         assert make_reader(f).get_summary().statistics.message_count == 100
+
+
+def test_play_with_clock_drives_a_sim_clock_node_in_recording_time(tmp_path):
+    path = tmp_path / "run.mcap"
+    record_in_process(free_tcp_endpoint(), path, n=30, period=0.02)
+    from runtime.recording.mcapio import scan
+
+    log_times = [m.log_time / 1e9 for _, _, m in scan(path)]
+    ep = free_tcp_endpoint()
+
+    async def go():
+        async with Node.open(loopback_config(listen=[ep], clock="sim"), name="svc") as node:
+            import zenoh
+            from runtime.node import zenoh_config
+
+            s = zenoh.open(zenoh_config(loopback_config(connect=[ep])))
+            await asyncio.sleep(0.4)
+            seen = []
+
+            async def watch():
+                while True:
+                    await node.clock.sleep(0.005)
+                    seen.append(node.clock.now())
+
+            task = asyncio.create_task(watch())
+            st = await asyncio.to_thread(Player(s, path, PlayOptions(rate=1.0, clock=True)).run)
+            await asyncio.sleep(0.2)
+            task.cancel()
+            s.close()
+            return seen, st
+
+    seen, st = asyncio.run(go())
+    assert seen, "the sim clock never advanced"
+    assert log_times[0] - 0.05 <= seen[0] and seen[-1] <= log_times[-1] + 0.05
+    assert seen[-1] - seen[0] > 0.5 * (log_times[-1] - log_times[0])

@@ -162,3 +162,66 @@ stream = "echo2/tick"
                 proc.wait()
 
     asyncio.run(go())
+
+
+def test_router_joins_peers_and_relays_for_clients():
+    ep = free_tcp_endpoint("127.0.0.4")
+    env = dict(os.environ)
+    router = subprocess.Popen(
+        [*BRICKWORK, "router", "--listen", ep],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert router.stdout.readline().strip() == f"ready {ep}"
+
+        async def go(mode: str):
+            # The peers know only the router: it introduces them (they then mesh directly);
+            # clients never listen and the router routes their traffic.
+            listen = ["tcp/127.0.0.1:0"] if mode == "peer" else []
+            a_cfg = loopback_config(listen=listen, connect=[ep])
+            b_cfg = loopback_config(listen=listen, connect=[ep])
+            a_cfg.zenoh.mode = b_cfg.zenoh.mode = mode
+            from runtime import Message
+
+            class Hello(Message):
+                __schema__ = "test.process.Hello"
+                text: str
+
+            async with Node.open(a_cfg, name="a") as a, Node.open(b_cfg, name="b") as b:
+                sub = b.subscribe("bw/test/hello", Hello)
+                await asyncio.sleep(0.5)
+                a.publisher("bw/test/hello", Hello).put(Hello(text="via router"))
+                return (await sub.recv(timeout=5)).text
+
+        assert asyncio.run(go("peer")) == "via router"
+        assert asyncio.run(go("client")) == "via router"
+        router.send_signal(signal.SIGTERM)
+        router.wait(10)
+        assert router.returncode == 0
+    finally:
+        router.kill()
+        router.wait()
+
+
+def test_log_lines_carry_syslog_priorities_under_systemd():
+    code = (
+        "import logging; from runtime.log import setup_logging; setup_logging('info'); "
+        "logging.getLogger('ugv.arm').warning('battery low'); "
+        "logging.getLogger('ugv.arm').info('moving')"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env=dict(os.environ, INVOCATION_ID="x"),
+    )
+    assert r.stderr.splitlines() == ["<4>ugv.arm: battery low", "<6>ugv.arm: moving"]
+    env = {k: v for k, v in os.environ.items() if k not in ("INVOCATION_ID", "JOURNAL_STREAM")}
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=30, env=env
+    )
+    assert "WARNING ugv.arm: battery low" in r.stderr
