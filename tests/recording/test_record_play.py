@@ -281,6 +281,7 @@ def test_play_with_clock_drives_a_sim_clock_node_in_recording_time(tmp_path):
     async def go():
         async with Node.open(loopback_config(listen=[ep], clock="sim"), name="svc") as node:
             import zenoh
+
             from runtime.node import zenoh_config
 
             s = zenoh.open(zenoh_config(loopback_config(connect=[ep])))
