@@ -86,20 +86,24 @@ def far_view(scene) -> np.ndarray:
     return S
 
 
-def align20_ms(scan: Scan, guess: WorldGuess, scene) -> float:
-    """Per-brick optimisation alone, the 20 best-seen bricks active, all iterations."""
+def align20_ms(scan: Scan, guess: WorldGuess, scene) -> tuple[float, float]:
+    """Per-brick optimisation alone, the 20 best-seen bricks active, all iterations, with the
+    wall's pairwise terms on: (wall-clock ms, process CPU ms; the latter is less sensitive to a
+    loaded machine)."""
     poses, sizes = guess.brick_poses(scene.ugv_pile_pose), guess.sizes()
     c = box_corners(poses, sizes).reshape(-1, 3)
     centre = 0.5 * (c.min(0) + c.max(0))
     prep = prepare(scan, centre, 0.5 * float(np.max(c.max(0) - c.min(0))) + 0.6)
     gz = prep.ground.z if prep.ground else 0.0
-    m = render_model(poses, sizes, ground_z=gz, rays=scan_rays(prep.cropped.points, prep.cropped.origins))
+    m = render_model(
+        poses, sizes, ground_z=gz, rays=scan_rays(prep.cropped.points, prep.cropped.origins)
+    )
     cnt = np.bincount(m.labels[m.labels >= 0], minlength=len(poses))
     act = np.zeros(len(poses), bool)
     act[np.argsort(-cnt)[:20]] = True
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     optimise_bricks(poses, sizes, m, prep.scan.points, prep.normals, prep.index, gz, act)
-    return (time.perf_counter() - t) * 1000
+    return (time.perf_counter() - t) * 1000, (time.process_time() - c) * 1000
 
 
 def marker_views(scene, seed: int) -> MarkerAccumulator | None:
@@ -129,10 +133,56 @@ def wall_guess(scene, T_wall: np.ndarray) -> WorldGuess:
     slot_of = {}
     for _sid, t, T in scene.slots:
         for b in placed:
-            if b.type == t and b.id not in slot_of and np.linalg.norm(T[:3, 3] - b.pose[:3, 3]) < 0.05:
+            if (
+                b.type == t
+                and b.id not in slot_of
+                and np.linalg.norm(T[:3, 3] - b.pose[:3, 3]) < 0.05
+            ):
                 slot_of[b.id] = T
     bricks = [BrickGuess(b.id, b.type, Tm_inv @ slot_of[b.id]) for b in placed if b.id in slot_of]
     return WorldGuess("wall", T_wall, bricks)
+
+
+def write_pictures(outdir: str, seed: int, revs: int) -> None:
+    """One PNG per stage for one pile scene and one wall scene."""
+    import pathlib
+
+    import cv2
+
+    from services.ugv_perception import pictures as pic
+
+    out = pathlib.Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    scene = ugv_pile_scene(seed)
+    guess = pile_guess(scene, np.random.default_rng([seed, 99]))
+    Tf = far_view(scene)
+    far = Scan.from_sensor(Vlp16Sim(scene, 0.03, seed=seed).points(Tf), Tf)
+    det = detect_pile(far.points, scene.geofence, yaw_hint=float(yaw_of(guess.pose)),
+                      sensor_xy=Tf[:2, 3], near_xy=guess.pose[:2, 3])  # fmt: skip
+    cv2.imwrite(str(out / "1_pile_detection.png"),
+                pic.pile_picture(det, Tf[:2, 3], scene.geofence, scene.ugv_pile_pose))  # fmt: skip
+    scan = sweep(scene, ugv_scan_pose(scene, "pile"), revs, seed)
+    res = perceive(scan, guess)
+    if res.found:
+        sizes = guess.sizes()
+        rough = guess.brick_poses(res.rough_pose)
+        final = np.stack([b.pose_base for b in res.bricks])
+        conf = np.array([b.confidence for b in res.bricks])
+        cv2.imwrite(str(out / "3_rough_alignment.png"), pic.alignment_picture(
+            scan.points, sizes, guess.brick_poses(), rough, None, "rough alignment"))  # fmt: skip
+        cv2.imwrite(str(out / "4_brick_alignment.png"), pic.alignment_picture(
+            scan.points, sizes, rough, final, conf, "per-brick optimisation"))  # fmt: skip
+    wall = ugv_wall_scene(seed + 500, n_built=10)
+    Tm = wall.ugv_marker_pose
+    T = look_at(
+        (Tm @ np.array([-1.5, -1.5, 2.0, 1.0]))[:3], (Tm @ np.array([0.2, 0.2, 0, 1.0]))[:3]
+    )
+    rgb, _ = render_rgbd(wall, T, Intrinsics(), seed=seed)
+    cv2.imwrite(str(out / "2a_marker_masks.png"),
+                pic.marker_picture(rgb, detect_in_image(rgb, Intrinsics().matrix(), T)))  # fmt: skip
+    pts = marker_views(wall, seed + 500).points()
+    cv2.imwrite(str(out / "2b_marker_result.png"),
+                pic.marker_result_picture(estimate_marker(pts), pts, Tm))  # fmt: skip
 
 
 def main() -> None:
@@ -142,11 +192,15 @@ def main() -> None:
     ap.add_argument("--n-wall", type=int, default=20)
     ap.add_argument("--revs", type=int, default=60, help="revolutions per scan sweep")
     ap.add_argument("--json", action="store_true", help="only progress on stderr, JSON last")
+    ap.add_argument("--pictures", metavar="DIR", help="write one PNG per stage and stop")
     a = ap.parse_args()
+    if a.pictures:
+        write_pictures(a.pictures, a.seed, a.revs)
+        return
     log = sys.stderr if a.json else sys.stdout
     errs: list[tuple[float, float, float]] = []
     wall_errs: list[tuple[float, float, float]] = []
-    pile_found, a20, per_scene = [], [], []
+    pile_found, a20, a20cpu, per_scene = [], [], [], []
     for i in range(a.n_pile):
         seed = a.seed + i
         scene = ugv_pile_scene(seed)
@@ -155,7 +209,13 @@ def main() -> None:
         Tf = far_view(scene)
         far = Scan.from_sensor(lidar.points(Tf), Tf)
         guess = pile_guess(scene, rng)
-        det = detect_pile(far.points, scene.geofence, yaw_hint=float(yaw_of(guess.pose)))
+        det = detect_pile(
+            far.points,
+            scene.geofence,
+            yaw_hint=float(yaw_of(guess.pose)),
+            sensor_xy=Tf[:2, 3],
+            near_xy=guess.pose[:2, 3],
+        )
         ok = False
         if det.found:
             dp = np.linalg.norm(det.pose[:2, 3] - scene.ugv_pile_pose[:2, 3])
@@ -167,7 +227,9 @@ def main() -> None:
         res = perceive(scan, guess)
         per_scene.append(time.perf_counter() - t)
         errs += brick_errors(scene, res) if res.found else []
-        a20.append(align20_ms(scan, guess, scene))
+        wall_ms, cpu_ms = align20_ms(scan, guess, scene)
+        a20.append(wall_ms)
+        a20cpu.append(cpu_ms)
         print(f"pile {i + 1}/{a.n_pile}: detect {ok} perceive {res.found} ({res.reason}) "
               f"{per_scene[-1]:.1f} s, align20 {a20[-1]:.0f} ms", file=log, flush=True)  # fmt: skip
     m_found, m_err = [], []
@@ -193,7 +255,7 @@ def main() -> None:
         t, y, c = (np.array(v) for v in zip(*e, strict=True))
         m = c >= CONF
         bad = m & ((t > WRONG_CM) | (y > WRONG_DEG))
-        f = (lambda v, q: float(np.percentile(v, q)) if len(v) else float("nan"))  # noqa: E731
+        f = lambda v, q: float(np.percentile(v, q)) if len(v) else float("nan")  # noqa: E731
         return {
             "n": int(len(c)), "n_confident": int(m.sum()),
             "trans_mean": float(t[m].mean()) if m.any() else float("nan"), "trans_p95": f(t[m], 95),
@@ -214,6 +276,7 @@ def main() -> None:
         "bad_confidence_rate": s_all.get("bad_rate", float("nan")),
         "align20_ms": float(np.median(a20)) if a20 else float("nan"),
         "align20_ms_max": float(np.max(a20)) if a20 else float("nan"),
+        "align20_cpu_ms": float(np.median(a20cpu)) if a20cpu else float("nan"),
         "confident_bricks": s_all.get("n_confident", 0),
         "bricks": s_all.get("n", 0),
         "pile": s_pile,
@@ -222,7 +285,13 @@ def main() -> None:
         "n_pile": a.n_pile, "n_wall": a.n_wall, "seed": a.seed, "revs": a.revs,
         "wrong_pose": f">{WRONG_CM} cm or >{WRONG_DEG} deg", "confident": f">={CONF}",
     }  # fmt: skip
-    print(json.dumps(out))
+
+    def clean(v):  # NaN (nothing to average) is not JSON: null
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        return None if isinstance(v, float) and not np.isfinite(v) else v
+
+    print(json.dumps(clean(out)))
 
 
 if __name__ == "__main__":

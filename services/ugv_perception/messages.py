@@ -1,0 +1,71 @@
+"""Wire messages of the UGV perception service (RPC requests and answers).
+
+Poses on the wire are [x, y, z, yaw] in the arena frame (the frame of the clouds' poses);
+brick poses in requests and answers are relative to the pile / wall frame.
+"""
+
+from __future__ import annotations
+
+import msgspec
+
+from runtime import Message
+
+
+class BrickGuessMsg(msgspec.Struct, kw_only=True):
+    id: str
+    type: str  # R/G/B/O
+    pose: list[float]  # x, y, z, yaw relative to the target
+
+
+class Align(Message):
+    """Trigger with the world model's guess: target pose and the bricks relative to it."""
+
+    __schema__ = "bw.ugv.perception.Align"
+    target: str = "pile"  # pile | wall
+    pose: list[float] = []  # x, y, z, yaw of the target frame
+    bricks: list[BrickGuessMsg] = []
+    line_dir: list[float] = []  # the marker's front line (wall only), x, y
+    refine_bricks: bool = True
+    exclude: list[str] = []  # brick ids not to optimise (far away, not of interest)
+
+
+class BrickEstimate(msgspec.Struct, kw_only=True):
+    id: str
+    type: str
+    pose: list[float]  # x, y, z, yaw relative to the corrected target
+    world: list[float]  # x, y, z, yaw in the arena frame
+    confidence: float
+
+
+class AlignResult(Message):
+    __schema__ = "bw.ugv.perception.AlignResult"
+    found: bool
+    reason: str = ""
+    pose: list[float] = []  # corrected target pose
+    bricks: list[BrickEstimate] = []
+
+
+class DetectPile(Message):
+    __schema__ = "bw.ugv.perception.DetectPileGuess"
+    guess: list[float] = []  # optional x, y, yaw of the pile the world model expects
+
+
+class PileResult(Message):
+    __schema__ = "bw.ugv.perception.PileResult"
+    found: bool
+    reason: str = ""
+    pose: list[float] = []  # x, y, z, yaw; X along the pile's long axis
+    extent: list[float] = []  # m, along / across
+
+
+class DetectMarker(Message):
+    __schema__ = "bw.ugv.perception.DetectMarkerRequest"
+    window: float = 10.0  # s of camera projections to use
+
+
+class MarkerResult(Message):
+    __schema__ = "bw.ugv.perception.MarkerResult"
+    found: bool
+    reason: str = ""
+    pose: list[float] = []  # x, y, z, yaw of the L's inner corner, x along the front line
+    line_dir: list[float] = []
