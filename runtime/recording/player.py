@@ -4,6 +4,8 @@ accepts it); raw channels with the Zenoh encoding they were recorded with."""
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -47,6 +49,43 @@ def _encoding_of(channel) -> str:  # noqa: ANN001
             return "application/json" + enc[len("application/msgpack") :]
         return enc or "application/json"
     return enc or channel.message_encoding or "application/octet-stream"
+
+
+def _read_ahead(it, depth: int = 64):  # noqa: ANN001, ANN202
+    """Run the file scan (zstd decompression releases the GIL) in a thread, ahead of publishing."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done = object()
+    stop = threading.Event()
+
+    def pump() -> None:
+        try:
+            for item in it:
+                while not stop.is_set():
+                    try:
+                        q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+        except BaseException as exc:  # handed to the consumer
+            q.put(exc)
+            return
+        q.put(done)
+
+    th = threading.Thread(target=pump, name="mcap-read-ahead", daemon=True)
+    th.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        th.join()
 
 
 def topic_to_key(topic: str) -> str | None:
@@ -116,7 +155,7 @@ class Player:
         rate = self.opt.rate if self.opt.rate > 0 else 1.0
         offset_ns = int(self.opt.start_offset * 1e9)
         duration_hint = 0.0
-        for _schema, channel, msg in scan(self.path, result=res):
+        for _schema, channel, msg in _read_ahead(scan(self.path, result=res)):
             if self.should_stop():
                 return
             if first_log is None:
