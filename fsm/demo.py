@@ -51,10 +51,71 @@ def stage_plan(out: Path, blueprint: Path) -> None:
 
 
 def stage_ugv_perception(out: Path, seed: int) -> None:
-    from services.ugv_perception import demo as ugv_demo
+    """A nodding sweep of the wrist VLP-16 over the UGV pile, perceived from the nominal layout
+    placed off by 0.2 m and 5 deg: what the mission's `perceive_pile` does."""
+    import cv2
+    import numpy as np
 
-    summary = ugv_demo.run(out, seed)
-    _say(f"  UGV LiDAR perception: {summary} -> 3_ugv_*.png")
+    from services.sim.geometry import rot_x
+    from services.sim.layout import ArenaLayout, pile_slots
+    from services.sim.lidar import Vlp16Sim
+    from services.sim.scenes import ugv_pile_scene, ugv_scan_pose
+    from services.ugv_perception import pictures as pic
+    from services.ugv_perception.model import BrickGuess, Scan, WorldGuess, pose_xyyaw, wrap, yaw_of
+    from services.ugv_perception.pipeline import perceive
+
+    scene = ugv_pile_scene(seed)
+    lidar = Vlp16Sim(scene, noise_sigma=0.03, seed=seed)
+    T0 = ugv_scan_pose(scene, "pile")
+    scans = []
+    for tilt in np.linspace(-25.0, 25.0, 30):  # the wrist nods the scanner
+        T = T0.copy()
+        T[:3, :3] = T0[:3, :3] @ rot_x(np.deg2rad(tilt))
+        scans.append(Scan.from_sensor(lidar.points(T), T))
+    scan = Scan.concat(scans)
+    layout, counters, bricks = ArenaLayout(), {}, []
+    for t, T in pile_slots(layout.ugv_rows, layout.row_gap):
+        k = counters.get(t, 0)
+        counters[t] = k + 1
+        bricks.append(BrickGuess(f"ugv-{t.value}-{k:02d}", t, T))
+    guess = WorldGuess(
+        "pile", scene.ugv_pile_pose @ pose_xyyaw(0.2, -0.1, 0.0, np.deg2rad(5)), bricks
+    )
+    t = time.perf_counter()
+    res = perceive(scan, guess)
+    secs = time.perf_counter() - t
+    if not res.found:
+        _say(f"  UGV LiDAR perception: pile not found ({res.reason})")
+        return
+    conf = [b for b in res.bricks if b.confidence >= 0.5]
+    errs = []
+    for b in conf:
+        g = scene.brick(b.id).pose
+        errs.append(
+            (
+                np.linalg.norm(b.pose_base[:3, 3] - g[:3, 3]) * 100,
+                abs(np.degrees(wrap(yaw_of(b.pose_base) - yaw_of(g)))),
+            )
+        )
+    final = np.stack([b.pose_base for b in res.bricks])
+    img = pic.alignment_picture(
+        scan.points,
+        guess.sizes(),
+        guess.brick_poses(res.rough_pose),
+        final,
+        np.array([b.confidence for b in res.bricks]),
+        "per-brick optimisation",
+    )
+    cv2.imwrite(str(out / "3_ugv_bricks.png"), img)
+    err = (
+        f"mean error {np.mean([e[0] for e in errs]):.2f} cm / {np.mean([e[1] for e in errs]):.2f} deg"
+        if errs
+        else "no confident brick"
+    )
+    _say(
+        f"  UGV LiDAR perception: {len(res.bricks)} bricks aligned in {secs:.1f} s, {len(conf)} with "
+        f"confidence >= 0.5, {err} -> 3_ugv_bricks.png"
+    )
 
 
 def stage_uav_perception(out: Path, seed: int) -> None:
@@ -154,7 +215,7 @@ def register(app: typer.Typer) -> None:
         stages = [
             ("arena", lambda: stage_arena(out, seed)),
             ("planning", lambda: stage_plan(out, blueprint)),
-            # ("UGV perception", lambda: stage_ugv_perception(out, seed)),
+            ("UGV perception", lambda: stage_ugv_perception(out, seed)),
             ("UAV perception", lambda: stage_uav_perception(out, seed)),
             ("mission machines", lambda: stage_missions(out, seed, kills)),
         ]
