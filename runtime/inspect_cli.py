@@ -362,7 +362,10 @@ def _rate_loop(
         while not stop.wait(1.0):
             with lock:
                 snap = list(times)
-            report(snap)
+            if len(snap) < 2:
+                print("no new messages", flush=True)
+            else:
+                report(snap)
             if duration and time.monotonic() - t0 >= duration:
                 break
         sub.undeclare()
@@ -381,9 +384,6 @@ def topic_hz(
     """Publishing rate of KEY over the last N messages."""
 
     def report(snap: list[tuple[float, int]]) -> None:
-        if len(snap) < 2:
-            print("no new messages", flush=True)
-            return
         ts = [t for t, _ in snap]
         gaps = [b - a for a, b in zip(ts, ts[1:], strict=False)]
         mean = sum(gaps) / len(gaps)
@@ -408,9 +408,6 @@ def topic_bw(
     """Bandwidth used by KEY over the last N messages."""
 
     def report(snap: list[tuple[float, int]]) -> None:
-        if len(snap) < 2:
-            print("no new messages", flush=True)
-            return
         span = snap[-1][0] - snap[0][0]
         total = sum(n for _, n in snap[1:])
         mean = sum(n for _, n in snap) / len(snap)
