@@ -6,7 +6,8 @@ at 50 Hz, published over Zenoh by a separate process.
     session is published as fast as possible, against raw_writer_MBps: the plain mcap Writer
     writing the same message bytes from memory with the same compression, in the same run;
 (b) dropped: messages lost when the session is published at its real rate;
-(c) replay_x_realtime: `play --max` speed as a multiple of real time.
+(c) replay_x_realtime: `play --max` speed as a multiple of real time, into a live subscriber
+    in another process.
 """
 
 from __future__ import annotations
@@ -161,20 +162,39 @@ def raw_writer_mbps(path: Path, seconds: float) -> float:
     return total / 1e6 / (time.monotonic() - t0)
 
 
-def replay_speed(path: Path) -> float:
+def _subscriber(ep: str, ready, total) -> None:  # noqa: ANN001
+    """A live subscriber in its own process (as perception would be at the desk)."""
+    s = zenoh.open(zenoh_config(loopback_config(listen=[ep])))
+    count = [0]
+    sub = s.declare_subscriber("bw/**", lambda _s: count.__setitem__(0, count[0] + 1))
+    ready.set()
+    try:
+        while total.value >= 0:  # the parent sets -1 to stop
+            time.sleep(0.05)
+        total.value = count[0]
+    finally:
+        sub.undeclare()
+        s.close()
+
+
+def replay_speed(path: Path) -> tuple[float, int]:
     ep = free_tcp_endpoint()
-    a = zenoh.open(zenoh_config(loopback_config(listen=[ep])))
+    ctx = mp.get_context("spawn")
+    ready, total = ctx.Event(), ctx.Value("l", 0)
+    proc = ctx.Process(target=_subscriber, args=(ep, ready, total))
+    proc.start()
+    if not ready.wait(60):
+        raise RuntimeError("subscriber did not start")
     b = zenoh.open(zenoh_config(loopback_config(connect=[ep])))
-    got = [0]
-    sub = a.declare_subscriber("bw/**", lambda _s: got.__setitem__(0, got[0] + 1))
-    time.sleep(0.3)
+    time.sleep(0.5)
     try:
         st = Player(b, path, PlayOptions(max_speed=True)).run()
     finally:
-        sub.undeclare()
         b.close()
-        a.close()
-    return st.recording_seconds / st.wall_seconds
+    time.sleep(0.5)
+    total.value = -1
+    proc.join(30)
+    return st.recording_seconds / st.wall_seconds, total.value
 
 
 def main() -> None:
@@ -199,8 +219,10 @@ def main() -> None:
         dropped = sent_rt - written_rt
         _log(f"    {written_rt}/{sent_rt} recorded, dropped {dropped} (queue overflow {dropped_q})")
         _log("(c) play --max ...")
-        x = replay_speed(tmpd / "rt.mcap")
-        _log(f"    replay at {x:.1f}x real time")
+        x, heard = replay_speed(tmpd / "rt.mcap")
+        _log(
+            f"    replay at {x:.1f}x real time ({heard}/{written_rt} messages reached the subscriber)"
+        )
     print(
         json.dumps(
             {
