@@ -36,9 +36,12 @@ def test_fifty_kills_per_machine_lose_no_brick(tmp_path: Path) -> None:
             "problems"
         ]
         assert r["restart_samples"] > 10
-        # kills are timed by the machine's own pace, so coverage varies a little from run to
-        # run; test_machines kills in every state deterministically
-        assert len(r["states_never_killed"]) <= 2, r["states_never_killed"]
+        # Kills are timed by the machine's own pace, so coverage varies from run to run: only
+        # the fault paths (entered when the seeded world injects that fault) may be missed here.
+        # test_machines kills in every state deterministically.
+        missed = r["states_never_killed"]
+        assert len(missed) <= 4, missed
+        assert all(s.startswith("fallback.") or s.endswith("swap_battery") for s in missed), missed
         print(
             r["robot"],
             "never killed in:",
