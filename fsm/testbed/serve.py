@@ -75,6 +75,8 @@ def make_world(robot: str, req: NewWorld) -> Any:
 
 
 class Testbed:
+    __test__ = False  # not a pytest test class, despite its name
+
     def __init__(self, node: Node, robot: str, first: NewWorld) -> None:
         self.node = node
         self.robot = robot
