@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 
 from transitions.extensions.asyncio import HierarchicalAsyncMachine, NestedAsyncState
 
-from fsm.bricks import Brick
+from fsm.bricks import Brick, Status
 from fsm.interfaces import MachineState
 from fsm.link import Link
 from fsm.store import MissionStore, StoreError
@@ -142,6 +142,11 @@ class MissionMachine:
         c = self.ctx.setdefault("counters", {})
         c[name] = c.get(name, 0) + n
         return c[name]
+
+    def mark_target_held(self) -> None:
+        """The gripper's switch says the target brick is held: record it and count the pick."""
+        self.update(self.ctx["target"]["brick"], status=Status.HELD, pose_source="gripper")
+        self.count("picks")
 
     # ---- running -------------------------------------------------------------------------
     async def run(self) -> str:

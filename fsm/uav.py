@@ -285,8 +285,7 @@ class UavMachine(MissionMachine):
         g = await self.rpc(api.UAV_GRIPPER_STATE, api.Empty(), api.UavGripper)
         if not g.grasped:
             return "missed"
-        self.update(self.ctx["target"]["brick"], status=Status.HELD, pose_source="gripper")
-        self.count("picks")
+        self.mark_target_held()
         return "held"
 
     async def act_retry_grasp(self) -> str:

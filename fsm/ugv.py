@@ -345,8 +345,7 @@ class UgvMachine(MissionMachine):
         g = await self.rpc(api.GRIPPER_STATE, api.Empty(), api.GripperState)
         if not g.contact:
             return "not_held"
-        self.update(self.ctx["target"]["brick"], status=Status.HELD, pose_source="gripper")
-        self.count("picks")
+        self.mark_target_held()
         return "held"
 
     async def act_lift(self) -> str:
