@@ -188,8 +188,10 @@ def main() -> None:
     args = ap.parse_args()
     out: dict[str, float] = {}
     for label, size, n in (("100B", 100, args.n_small), ("1MB", 1_000_000, args.n_large)):
-        raw = max(raw_throughput(size, n) for _ in range(args.repeat))
-        rt = max(asyncio.run(rt_throughput(size, n)) for _ in range(args.repeat))
+        raw = rt = 0.0
+        for _ in range(args.repeat):  # interleaved, so both see the same machine load
+            raw = max(raw, raw_throughput(size, n))
+            rt = max(rt, asyncio.run(rt_throughput(size, n)))
         _log(f"{label}: raw {raw:,.0f} msg/s, runtime {rt:,.0f} msg/s (ratio {rt / raw:.2f})")
         rl = raw_latency(size, args.n_lat)
         tl = asyncio.run(rt_latency(size, args.n_lat))

@@ -173,12 +173,9 @@ class Node:
         *,
         maxsize: int = 16,
         policy: Policy = Policy.DROP_OLDEST,
-        metadata: bool = False,
     ) -> Subscription[M]:
-        """Typed subscription; `metadata=True` keeps each sample's key, timestamp and kind."""
-        sub: Subscription[M] = Subscription(
-            key, msg_type, self.loop, maxsize, policy, self.log, metadata
-        )
+        """Typed subscription; `recv_full()` also gives each sample's key and timestamp."""
+        sub: Subscription[M] = Subscription(key, msg_type, self.loop, maxsize, policy, self.log)
         sub._zenoh_sub = self.session.declare_subscriber(key, sub._on_sample)
         self._subs.append(sub)
         return sub
@@ -328,7 +325,7 @@ class Node:
         """Presence changes as raw samples: kind PUT = appeared, DELETE = vanished."""
         sel = keys.join(keys.presence(self.namespace, robot, "*"), "**")
         sub: Subscription[Any] = Subscription(
-            sel, Message, self.loop, 256, Policy.DROP_OLDEST, self.log, metadata=True
+            sel, Message, self.loop, 256, Policy.DROP_OLDEST, self.log
         )
         sub._zenoh_sub = self.session.liveliness().declare_subscriber(
             sel, sub._on_sample, history=True

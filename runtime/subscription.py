@@ -2,8 +2,14 @@
 
 The Zenoh callback only appends the sample to a bounded buffer and wakes the event loop when
 the consumer is waiting and no wake-up is pending: one `call_soon_threadsafe` per batch, not
-per sample. Decoding happens on the consumer side; a sample that fails to decode is counted,
-logged (rate-limited) and skipped, and the subscription goes on.
+per sample. The callback touches nothing of the sample: every attribute read crosses into
+Rust and holds the GIL the consumer needs (reading payload, encoding, key, timestamp and kind
+there halved the throughput). The buffer holds at most `maxsize` Zenoh samples, as Zenoh's own
+FIFO handler does; the payload is copied out and decoded on the consumer side. Large payloads
+are the exception: a held sample keeps Zenoh from reusing its receive buffer (1 MB samples ran
+at under half speed), so once the consumer has seen a payload over 64 KiB the callback copies
+each payload out at once, which costs nothing next to the copy itself. A sample that
+fails to decode is counted, logged (rate-limited) and skipped, and the subscription goes on.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import time
 from typing import Any, Generic, TypeVar
 
 import msgspec
+import zenoh
 
 from .errors import BrickworkError, DecodeError
 from .messages import MSGPACK, Message, decode
@@ -51,6 +58,29 @@ class Received(Generic[M]):
         self.receive_time = receive_time
 
 
+_COPY_ABOVE = 64 * 1024
+
+
+class _Bytes(bytes):
+    """A payload already copied out of Zenoh, read like a ZBytes."""
+
+    def to_bytes(self) -> bytes:
+        return self
+
+
+class _Copied:
+    """A sample whose payload was copied out in the callback (see the module docstring)."""
+
+    __slots__ = ("payload", "encoding", "key_expr", "timestamp", "kind")
+
+    def __init__(self, sample: Any) -> None:
+        self.payload = _Bytes(sample.payload.to_bytes())
+        self.encoding = sample.encoding
+        self.key_expr = sample.key_expr
+        self.timestamp = sample.timestamp
+        self.kind = sample.kind
+
+
 class _RateLimitedLog:
     def __init__(self, log: logging.Logger, period: float = 5.0) -> None:
         self._log = log
@@ -80,7 +110,6 @@ class Subscription(Generic[M]):
         maxsize: int,
         policy: Policy,
         log: logging.Logger,
-        metadata: bool = False,
     ) -> None:
         if maxsize < 1:
             raise ValueError("maxsize must be >= 1")
@@ -88,7 +117,6 @@ class Subscription(Generic[M]):
         self.msg_type = msg_type
         self.maxsize = 1 if policy is Policy.KEEP_LATEST else maxsize
         self.policy = policy
-        self.metadata = metadata
         self._loop = loop
         self._buf: collections.deque[Any] = collections.deque()
         self._lock = threading.Lock()
@@ -102,8 +130,9 @@ class Subscription(Generic[M]):
         self.dropped = 0
         self.decode_errors = 0
         self._bad_log = _RateLimitedLog(log)
-        self._fast_encoding = f"{MSGPACK};{msg_type.__schema__}"
+        self._fast_encoding = zenoh.Encoding(MSGPACK).with_schema(msg_type.__schema__)
         self._fast_decoder = msgspec.msgpack.Decoder(msg_type)
+        self._copy_in_callback = False
 
     # -- Zenoh thread ---------------------------------------------------------------------
     # Lock-free on the hot path: deque append/popleft are atomic, and the consumer publishes
@@ -127,16 +156,7 @@ class Subscription(Generic[M]):
                     self.dropped += 1
                 except IndexError:  # the consumer emptied it meanwhile
                     pass
-        # Copy out of Zenoh's buffers now: holding Sample objects pins receive/SHM buffers.
-        buf.append(
-            (
-                sample.payload.to_bytes(),
-                str(sample.encoding),
-                sample.key_expr,
-                sample.timestamp,
-                sample.kind,
-            )
-        )
+        buf.append(_Copied(sample) if self._copy_in_callback else sample)
         self.received += 1
         if self._waiter is not None and not self._wake_pending:
             self._wake_pending = True
@@ -162,20 +182,21 @@ class Subscription(Generic[M]):
                 self._not_full.notify()
         return sample
 
-    def _decode(self, item: tuple[Any, ...]) -> M | None:
-        payload, encoding = item[0], item[1]
+    def _decode(self, sample: Any) -> M | None:
+        payload = sample.payload.to_bytes()
+        if len(payload) > _COPY_ABOVE:
+            self._copy_in_callback = True
+        encoding = sample.encoding
         try:
             if encoding == self._fast_encoding:
                 try:
                     return self._fast_decoder.decode(payload)
                 except (msgspec.DecodeError, msgspec.ValidationError) as exc:
                     raise DecodeError(f"{self.msg_type.__schema__}: {exc}") from None
-            return decode(payload, encoding, self.msg_type)
+            return decode(payload, str(encoding), self.msg_type)
         except DecodeError as exc:
             self.decode_errors += 1
-            self._bad_log.warning(
-                f"{self.key}: dropped a bad sample on {item[2] or self.key}: {exc}"
-            )
+            self._bad_log.warning(f"{self.key}: dropped a bad sample on {sample.key_expr}: {exc}")
             return None
 
     @staticmethod
@@ -183,8 +204,12 @@ class Subscription(Generic[M]):
         if not fut.done():
             fut.set_result(_TIMEOUT)
 
-    async def recv_sample(self, timeout: float | None = None) -> Any:
-        """The next raw item, not decoded: (payload, encoding, key_expr, timestamp, kind)."""
+    async def recv_sample(self, timeout: float | None = None) -> tuple[bytes, str, str, Any, Any]:
+        """The next sample, not decoded: (payload, encoding, key_expr, timestamp, kind)."""
+        s = await self._next_sample(timeout)
+        return (s.payload.to_bytes(), str(s.encoding), str(s.key_expr), s.timestamp, s.kind)
+
+    async def _next_sample(self, timeout: float | None) -> Any:
         buf = self._buf
         loop = self._loop
         deadline = None if timeout is None else loop.time() + timeout
@@ -217,20 +242,19 @@ class Subscription(Generic[M]):
                 raise TimeoutError(f"{self.key}: nothing received within {timeout:g} s")
 
     async def recv_full(self, timeout: float | None = None) -> Received[M]:
-        """The next sample that decodes, with key, Zenoh timestamp and receive time
-        (key and timestamp need `subscribe(..., metadata=True)`)."""
+        """The next sample that decodes, with its key, Zenoh timestamp and receive time."""
         while True:
-            sample = await self.recv_sample(timeout)
+            sample = await self._next_sample(timeout)
             msg = self._decode(sample)
             if msg is not None:
-                return Received(msg, sample[2] or self.key, sample[3], time.time())
+                return Received(msg, str(sample.key_expr), sample.timestamp, time.time())
 
     async def recv(self, timeout: float | None = None) -> M:
         """The next message that decodes. Raises TimeoutError after `timeout` seconds."""
         while True:
             sample = self._pop() if self._buf else None
             if sample is None:
-                sample = await self.recv_sample(timeout)
+                sample = await self._next_sample(timeout)
             msg = self._decode(sample)
             if msg is not None:
                 return msg

@@ -3,17 +3,21 @@ keeps everything up to the damage when it is not (the Python mcap package has no
 
 from __future__ import annotations
 
+import collections
 import io
 import os
 import struct
+import threading
 import zlib
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import zstandard
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 
@@ -72,14 +76,17 @@ class Msg:
 _MSG_HEAD = struct.Struct("<HIQQ")
 _REC_HEAD = struct.Struct("<BQ")
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x03, 0x04, 0x05
-_zstd = zstandard.ZstdDecompressor()
+_local = threading.local()  # a ZstdDecompressor is not thread-safe: one per worker
 
 
 def _chunk_records(chunk: Chunk, validate_crc: bool) -> list[Schema | Channel | Msg]:
     """Split a chunk with struct instead of the reader's per-field Python reads (about 10x
     faster on streams of small messages, which is what replay mostly is)."""
     if chunk.compression == "zstd":
-        data = _zstd.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        zstd = getattr(_local, "zstd", None)
+        if zstd is None:
+            zstd = _local.zstd = zstandard.ZstdDecompressor()
+        data = zstd.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
     elif chunk.compression == "":
         data = chunk.data
     else:
@@ -104,6 +111,27 @@ def _chunk_records(chunk: Chunk, validate_crc: bool) -> list[Schema | Channel | 
     return out
 
 
+class _ScanReader(StreamReader):
+    """A StreamReader that skips the index records a linear scan does not use: parsing the
+    per-chunk message indexes in Python took a quarter of a replay's file reading."""
+
+    _SKIP = frozenset(
+        {
+            Opcode.MESSAGE_INDEX,
+            Opcode.CHUNK_INDEX,
+            Opcode.ATTACHMENT_INDEX,
+            Opcode.METADATA_INDEX,
+            Opcode.SUMMARY_OFFSET,
+        }
+    )
+
+    def _read_record(self, opcode: int, length: int) -> Any:
+        if opcode in self._SKIP:
+            self._stream.read(length)
+            return None
+        return super()._read_record(opcode, length)
+
+
 class _Counting:
     def __init__(self, f) -> None:  # noqa: ANN001
         self.f = f
@@ -121,26 +149,51 @@ class _Counting:
 
 
 def scan(
-    path: str | Path, validate_crcs: bool = False, result: ScanResult | None = None
+    path: str | Path,
+    validate_crcs: bool = False,
+    result: ScanResult | None = None,
+    workers: int = 2,
 ) -> Iterator[tuple[Schema | None, Channel, Message]]:
     """Yield every readable message in file order; fill `result` with what was found and why
-    the scan stopped. Never raises for damage after the magic bytes: it records it."""
+    the scan stopped. Never raises for damage after the magic bytes: it records it.
+
+    Chunks are decompressed and split by `workers` threads a few chunks ahead of the consumer
+    (zstd releases the GIL; decompression is most of a replay's work), and yielded in order."""
     path = Path(path)
     size = check_magic(path)
     res = result if result is not None else ScanResult(path, size)
     res.size = size
-    with path.open("rb") as raw:
+    pending: collections.deque[tuple[int, Any]] = collections.deque()
+    with path.open("rb") as raw, ThreadPoolExecutor(max(1, workers), "mcap-chunk") as pool:
         counting = _Counting(raw)
-        reader = StreamReader(
+        reader = _ScanReader(
             counting,
             emit_chunks=True,
             validate_crcs=validate_crcs,
             record_size_limit=max(size, 1 << 20),
         )
+        records = iter(reader.records)
+        ahead = max(1, workers) + 1
+        read_error: Exception | None = None  # where the file's damage starts, once found
         try:
-            for rec in reader.records:
-                records = _chunk_records(rec, validate_crcs) if isinstance(rec, Chunk) else [rec]
-                for r in records:
+            while True:
+                while read_error is None and len(pending) < ahead:
+                    try:
+                        rec = next(records, None)
+                    except Exception as exc:  # damage: first hand out what came before it
+                        read_error = exc
+                        break
+                    if rec is None:
+                        break
+                    if isinstance(rec, Chunk):
+                        item: Any = pool.submit(_chunk_records, rec, validate_crcs)
+                    else:
+                        item = [rec]
+                    pending.append((counting.pos, item))
+                if not pending:
+                    break
+                end_pos, item = pending.popleft()
+                for r in item if isinstance(item, list) else item.result():
                     if isinstance(r, Schema):
                         res.schemas[r.id] = r
                     elif isinstance(r, Channel):
@@ -151,18 +204,16 @@ def scan(
                             continue
                         res.messages += 1
                         yield res.schemas.get(ch.schema_id), ch, r
-                res.bytes_read = counting.pos
+                res.bytes_read = end_pos
+            if read_error is not None:
+                raise read_error
             res.complete = True
-        except (
-            McapError,
-            EOFError,
-            ValueError,
-            KeyError,
-            OSError,
-        ) as exc:  # damage: keep what we have
+        except Exception as exc:  # damage (mcap, EOF, zstd/lz4, OS errors): keep what we have
             res.error = _describe(exc, res.bytes_read, size)
-        except Exception as exc:  # zstd/lz4 errors have their own types
-            res.error = _describe(exc, res.bytes_read, size)
+        finally:
+            for _, item in pending:
+                if not isinstance(item, list):
+                    item.cancel()
         res.bytes_read = res.bytes_read if res.error else size
 
 

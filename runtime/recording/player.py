@@ -51,38 +51,51 @@ def _encoding_of(channel) -> str:  # noqa: ANN001
     return enc or channel.message_encoding or "application/octet-stream"
 
 
-def _read_ahead(it, depth: int = 64):  # noqa: ANN001, ANN202
-    """Run the file scan (zstd decompression releases the GIL) in a thread, ahead of publishing."""
+def _read_ahead(it, depth: int = 16, batch: int = 256):  # noqa: ANN001, ANN202
+    """Run the file scan (zstd decompression releases the GIL) in a thread, ahead of publishing.
+    Items cross the queue in batches: a queue.Queue hand-off per message cost more CPU than
+    reading the message."""
     q: queue.Queue = queue.Queue(maxsize=depth)
     done = object()
     stop = threading.Event()
 
+    def hand(item: object) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
     def pump() -> None:
+        items: list = []
         try:
             for item in it:
-                while not stop.is_set():
-                    try:
-                        q.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
-                    return
-        except BaseException as exc:  # handed to the consumer
-            q.put(exc)
+                items.append(item)
+                if len(items) >= batch:
+                    if not hand(items):
+                        return
+                    items = []
+        except BaseException as exc:  # handed to the consumer, after what was read
+            if items:
+                hand(items)
+            hand(exc)
             return
-        q.put(done)
+        if items:
+            hand(items)
+        hand(done)
 
     th = threading.Thread(target=pump, name="mcap-read-ahead", daemon=True)
     th.start()
     try:
         while True:
-            item = q.get()
-            if item is done:
+            got = q.get()
+            if got is done:
                 return
-            if isinstance(item, BaseException):
-                raise item
-            yield item
+            if isinstance(got, BaseException):
+                raise got
+            yield from got
     finally:
         stop.set()
         th.join()

@@ -129,3 +129,27 @@ def test_recording_written_by_foxglove_sdk_is_read_and_played(tmp_path):
     assert st.published == 40
     r = cli("info", str(path))
     assert r.returncode == 0 and "foxglove.Log" in r.stdout
+
+
+@pytest.mark.parametrize("cut", [None, 0.31, 0.77])
+def test_parallel_scan_yields_what_a_serial_scan_does(tmp_path, cut):
+    """Chunks are decompressed ahead in worker threads: the messages, their order, and where
+    a damaged file stops must not depend on how many workers there are."""
+    from runtime.recording.mcapio import ScanResult, scan
+
+    path = make_file(tmp_path / "many.mcap")
+    if cut is not None:
+        data = path.read_bytes()
+        path.write_bytes(data[: int(len(data) * cut)])
+    seen = {}
+    for workers in (1, 2, 4):
+        res = ScanResult(path, 0)
+        msgs = [
+            (c.topic, m.sequence, m.data) for _, c, m in scan(path, result=res, workers=workers)
+        ]
+        seen[workers] = (msgs, res.error is None, res.bytes_read)
+    assert seen[1][0], "the file holds messages"
+    assert seen[1] == seen[2] == seen[4]
+    assert seen[1][1] == (cut is None)
+    if cut is None:
+        assert [int(d[6 : d.index(b",")]) for _, _, d in seen[1][0]] == list(range(2000))
