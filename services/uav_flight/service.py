@@ -47,12 +47,7 @@ class FlightService(Service):
         source = getattr(getattr(self.node, "config", None), "source", "<config>")
         fence = check(cfg, source)  # refuses to start without a fence, before any I/O
         self.guard = SetpointGuard(fence, cfg.check_path)
-        self.driver = FlightDriver(
-            cfg.mavlink,
-            connect_timeout=cfg.connect_timeout,
-            link_timeout=cfg.link_timeout,
-            on_link=self._on_link,
-        )
+        self.driver = self.make_driver()
         await self.driver.connect()
         await self.driver.wait_position()
         self.safe = SafeFlight(self.driver, self.guard, self.log)
@@ -81,6 +76,16 @@ class FlightService(Service):
             len(fence.polygon),
             fence.floor,
             fence.ceiling,
+        )
+
+    def make_driver(self) -> FlightDriver:
+        """The autopilot link (no I/O here); the simulator's flight overrides this with its own."""
+        cfg = self.config
+        return FlightDriver(
+            cfg.mavlink,
+            connect_timeout=cfg.connect_timeout,
+            link_timeout=cfg.link_timeout,
+            on_link=self._on_link,
         )
 
     async def run(self) -> None:

@@ -57,15 +57,20 @@ class ArmService(Service):
             raise ConfigError("services.arm: magnet_outputs must be standard outputs 0..7")
         if c.state_hz <= 0 or c.frequency <= 0:
             raise ConfigError("services.arm: state_hz and frequency must be > 0")
-        self.driver = UrDriver(
+        self.driver = self.make_driver()
+        self._moving = False
+        self._status: ArmStatus | None = None
+        self._error = ""
+
+    def make_driver(self) -> UrDriver:
+        """The arm's driver (no I/O here); the simulator's arm overrides this with its own."""
+        c = self.config
+        return UrDriver(
             c.host,
             frequency=c.frequency,
             magnet_outputs=tuple(c.magnet_outputs),
             contact_input=c.contact_input,
         )
-        self._moving = False
-        self._status: ArmStatus | None = None
-        self._error = ""
 
     async def setup(self) -> None:
         try:

@@ -86,6 +86,14 @@ class BaseService(Service):
         self.motors: HubMotors | None = None
 
     async def setup(self) -> None:
+        await self.open_hardware()
+        self.state_pub = self.node.publisher(self.node.key(self.name, "state"), BaseState)
+        self.node.serve(self.node.key(self.name, "rpc", "drive_to"), DriveTo, self.drive_to)
+        self.node.serve(self.node.key(self.name, "rpc", "stop"), Empty, self.stop)
+        self.node.serve(self.node.key(self.name, "rpc", "state"), Empty, self.state_rpc)
+
+    async def open_hardware(self) -> None:
+        """Steering servos and hub motors, ready to drive (the simulator's base overrides this)."""
         c = self.config
         specs = [ServoSpec(i, ct.H54_200_S500_R) for i in c.steering_ids]
         self.bus = await shared.acquire(c.port, specs, c.baudrate)
@@ -96,10 +104,6 @@ class BaseService(Service):
         self.angles = np.array(await self.steering.read_angles())
         self.motors = SimulatedHubMotors(self.node.clock.now)
         await self.motors.start()
-        self.state_pub = self.node.publisher(self.node.key(self.name, "state"), BaseState)
-        self.node.serve(self.node.key(self.name, "rpc", "drive_to"), DriveTo, self.drive_to)
-        self.node.serve(self.node.key(self.name, "rpc", "stop"), Empty, self.stop)
-        self.node.serve(self.node.key(self.name, "rpc", "state"), Empty, self.state_rpc)
 
     # -- RPCs ------------------------------------------------------------------------------
     def state(self) -> BaseState:

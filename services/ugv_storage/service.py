@@ -56,13 +56,19 @@ class StorageService(Service):
         self.error = ""
         self._belt = [0.0] * len(config.belt_ids)
 
-    async def setup(self) -> None:
+    async def open_hardware(self) -> None:
+        """The belt drives, set up (the simulator's storage overrides this)."""
         c = self.config
         self.bus = await shared.acquire(
             c.port, [ServoSpec(i, ct.L42_10_S300_R) for i in c.belt_ids], c.baudrate
         )
         self.belts = BeltDrives(self.bus, c.belt_ids, c.metres_per_rev, speed_m_s=c.speed)
         await self.belts.setup()
+
+    async def setup(self) -> None:
+        c = self.config
+        await self.open_hardware()
+        assert self.belts is not None
         for b in range(self.layout.bins):  # every bin must be reachable, or the config is wrong
             for k, dxl_id in enumerate(c.belt_ids):
                 lo, hi = self.belts.travel(dxl_id)
