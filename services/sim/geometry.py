@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from runtime.foxglove import FrameTransform, Quaternion, Vector3
+from runtime.messages import Time
+
 
 def pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> np.ndarray:
     """T with a translation and a rotation about world z."""
@@ -134,4 +137,16 @@ def matrix_from_quat(x: float, y: float, z: float, w: float) -> np.ndarray:
             [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
+    )
+
+
+def frame_transform(T: np.ndarray, stamp: Time, parent: str, child: str) -> FrameTransform:
+    """T_parent_child as a foxglove FrameTransform."""
+    x, y, z, w = quat_from_matrix(T[:3, :3])
+    return FrameTransform(
+        timestamp=stamp,
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=Vector3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
+        rotation=Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)),
     )

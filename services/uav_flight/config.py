@@ -34,6 +34,9 @@ class FlightConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     cone_half_angle_deg: float = 10.0
     cone_hysteresis_deg: float = 3.0
     cone_radius_at_target: float = 0.09  # m
+    # arena x (east), y (north) of the autopilot's home, m: the body pose on `<name>/tf` is in
+    # the arena frame, where perception and the world model work
+    home: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0])
 
 
 def build_fence(cfg: FlightConfig, source: str = "<config>") -> Geofence:

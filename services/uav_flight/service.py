@@ -12,12 +12,17 @@ import math
 from collections.abc import Awaitable, Callable
 from typing import Any
 
+import numpy as np
+
 from drivers.mavlink.driver import FlightDriver
 from runtime import BrickworkError, DeviceError, Node, Service
+from runtime.foxglove import FrameTransform
 from runtime.messages import Time
+from services.sim.geometry import frame_transform
 
 from .cone import ConeOfDescent
 from .config import FlightConfig, check
+from .frames import body_in_arena
 from .geofence import SetpointGuard
 from .messages import DescendTo, Empty, FlightResult, FlightState, Goto, Grip, SafetyStats, Takeoff
 from .safety import SafeFlight
@@ -56,6 +61,7 @@ class FlightService(Service):
         await self.driver.set_param("BW_FS_LAND_T", cfg.failsafe_land_after, required=False)
         self.state_pub = self.node.publisher(self.node.key(self.name, "state"), FlightState)
         self.safety_pub = self.node.publisher(self.node.key(self.name, "safety"), SafetyStats)
+        self.tf_pub = self.node.publisher(self.node.key(self.name, "tf"), FrameTransform)
         rpcs: dict[str, tuple[type, Callable[[Any], Awaitable[FlightResult]]]] = {
             "arm": (Empty, self._arm),
             "disarm": (Empty, self._disarm),
@@ -130,6 +136,15 @@ class FlightService(Service):
         n, e, d = self.driver.state.position
         return n, e, -d
 
+    def body_pose(self) -> np.ndarray:
+        """T_arena_body (FLU) from the autopilot's telemetry (the simulator's flight overrides
+        this with the world's own body pose)."""
+        assert self.driver is not None
+        n, e, alt = self._position()
+        roll, pitch, yaw = self.driver.state.attitude_deg
+        home = self.config.home
+        return body_in_arena(n, e, alt, roll, pitch, yaw, (home[0], home[1]))
+
     def _on_link(self, up: bool) -> None:
         if not up:
             self.failsafe = True
@@ -177,6 +192,7 @@ class FlightService(Service):
                 magnet=s.magnet,
             )
         )
+        self.tf_pub.put(frame_transform(self.body_pose(), stamp, "arena", "uav_body"))
         self.safety_pub.put(
             SafetyStats(
                 stamp=stamp,

@@ -2,7 +2,7 @@
 
 Subscribes `<cam>/image` (foxglove.CompressedImage, or RawImage with `image_schema =
 "raw"`) and `<cam>/depth` (foxglove.RawImage, 16UC1 mm or 32FC1 m) of each camera, and
-the UAV pose (`flight/tf`, foxglove.FrameTransform world -> body). Publishes one
+the UAV pose (`uav_flight/tf`, foxglove.FrameTransform arena -> body). Publishes one
 `perception/bricks` message per camera frame and `perception/wall` at `wall_hz`.
 A frame that cannot be used (undecodable, black, no calibration, ...) is published with
 no detections and `skipped` set, counted, and logged at most every `log_every_s`.
@@ -59,7 +59,7 @@ def _default_cameras() -> list[CameraEntry]:
 class UavPerceptionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     cameras: list[CameraEntry] = msgspec.field(default_factory=_default_cameras)
     image_schema: str = "compressed"  # or "raw"
-    pose_key: str = "flight/tf"
+    pose_key: str = "uav_flight/tf"  # the flight service's body pose (arena frame)
     bricks_key: str = "perception/bricks"
     wall_key: str = "perception/wall"
     down_camera: str = "camera_down"  # its depth gives the ground height

@@ -9,6 +9,7 @@ import pytest
 
 from drivers.mavlink.peer_process import PeerProcess
 from runtime import Policy, RemoteError
+from runtime.foxglove import FrameTransform
 from runtime.testing import node_pair, running
 from services.uav_flight.config import FlightConfig
 from services.uav_flight.messages import (
@@ -61,6 +62,13 @@ def test_service_flies_guards_descends_in_the_cone_and_fails_safe_on_link_loss()
                         policy=Policy.KEEP_LATEST,
                     )
 
+                    tf_sub = b.subscribe(
+                        b.key("uav_flight", "tf"),
+                        FrameTransform,
+                        maxsize=1,
+                        policy=Policy.KEEP_LATEST,
+                    )
+
                     async def until(pred, timeout: float = 3.0) -> FlightState:
                         deadline = time.monotonic() + timeout
                         while time.monotonic() < deadline:
@@ -96,6 +104,13 @@ def test_service_flies_guards_descends_in_the_cone_and_fails_safe_on_link_loss()
                     print(f"setpoints at the peer during goto: {rate:.1f} Hz")
                     assert rate >= 20.0, rate
                     assert abs(r.north - 2.0) < 0.2 and abs(r.altitude - 1.0) < 0.2
+                    # the body pose for perception: arena frame (x east, y north, z up)
+                    tf = await tf_sub.recv(timeout=2.0)
+                    s_now = await state.recv(timeout=2.0)
+                    assert (tf.parent_frame_id, tf.child_frame_id) == ("arena", "uav_body")
+                    assert tf.translation.x == pytest.approx(s_now.east, abs=0.1)
+                    assert tf.translation.y == pytest.approx(s_now.north, abs=0.1)
+                    assert tf.translation.z == pytest.approx(s_now.altitude, abs=0.1)
 
                     # grasp: magnet on, descend through the cone onto the patch, switch closes
                     peer.control({"cmd": "bricks", "patches": [[4, 2.0, 1.0, 0.2]]})

@@ -79,7 +79,7 @@ def test_three_frames_of_two_bricks_become_two_typed_tracks(synth) -> None:
                 dets = b.subscribe(
                     b.key("perception/bricks"), BrickDetections, maxsize=16, policy=Policy.BLOCK
                 )
-                pose = b.publisher(b.key("flight/tf"), FrameTransform)
+                pose = b.publisher(b.key("uav_flight/tf"), FrameTransform)
                 image = b.publisher(b.key("camera_down/image"), RawImage)
                 depth_pub = b.publisher(b.key("camera_down/depth"), RawImage)
                 left = b.publisher(b.key("camera_left/image"), RawImage)

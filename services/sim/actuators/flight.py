@@ -249,3 +249,8 @@ class SimFlightService(FlightService):
 
     def make_driver(self) -> SimAutopilot:  # type: ignore[override]
         return SimAutopilot(self.node, self.config, self._on_link)
+
+    def body_pose(self) -> np.ndarray:
+        """The body the world flies (the vehicle model's reference point is the plate)."""
+        assert isinstance(self.driver, SimAutopilot)
+        return self.driver.body_world()
