@@ -102,7 +102,8 @@ def align20_ms(scan: Scan, guess: WorldGuess, scene) -> tuple[float, float]:
     act = np.zeros(len(poses), bool)
     act[np.argsort(-cnt)[:20]] = True
     t, c = time.perf_counter(), time.process_time()
-    optimise_bricks(poses, sizes, m, prep.scan.points, prep.normals, prep.index, gz, act)
+    optimise_bricks(poses, sizes, m, prep.scan.points, prep.normals, prep.index, gz, act,
+                    scan_weights=prep.counts)  # fmt: skip
     return (time.perf_counter() - t) * 1000, (time.process_time() - c) * 1000
 
 
@@ -141,6 +142,22 @@ def wall_guess(scene, T_wall: np.ndarray) -> WorldGuess:
                 slot_of[b.id] = T
     bricks = [BrickGuess(b.id, b.type, Tm_inv @ slot_of[b.id]) for b in placed if b.id in slot_of]
     return WorldGuess("wall", T_wall, bricks)
+
+
+def knocked_scene(seed: int):
+    """A UGV pile scene with one brick knocked over: pitched 30-70 deg about its short axis,
+    resting on the ground at one end. Returns (scene, that brick's id)."""
+    scene = ugv_pile_scene(seed)
+    rng = np.random.default_rng([seed, 13])
+    ugv = [b for b in scene.bricks if b.id.startswith("ugv-") and b.type.length > 0.5]
+    b = ugv[int(rng.integers(len(ugv)))]
+    th = np.deg2rad(rng.uniform(30.0, 70.0))
+    T = b.pose.copy()
+    c, s_ = np.cos(th), np.sin(th)
+    T[:3, :3] = T[:3, :3] @ np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]])
+    T[2, 3] = 0.5 * (b.type.length * s_ + 0.2 * c)
+    b.pose = T
+    return scene, b.id
 
 
 def write_pictures(outdir: str, seed: int, revs: int) -> None:
@@ -190,6 +207,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-pile", type=int, default=50)
     ap.add_argument("--n-wall", type=int, default=20)
+    ap.add_argument(
+        "--n-knocked", type=int, default=10, help="pile scenes with a brick tipped over"
+    )
     ap.add_argument("--revs", type=int, default=60, help="revolutions per scan sweep")
     ap.add_argument("--json", action="store_true", help="only progress on stderr, JSON last")
     ap.add_argument("--pictures", metavar="DIR", help="write one PNG per stage and stop")
@@ -232,6 +252,17 @@ def main() -> None:
         a20cpu.append(cpu_ms)
         print(f"pile {i + 1}/{a.n_pile}: detect {ok} perceive {res.found} ({res.reason}) "
               f"{per_scene[-1]:.1f} s, align20 {a20[-1]:.0f} ms", file=log, flush=True)  # fmt: skip
+    knocked_conf = []
+    for i in range(a.n_knocked):
+        seed = a.seed + 200 + i
+        scene, kid = knocked_scene(seed)
+        guess = pile_guess(scene, np.random.default_rng([seed, 99]))
+        res = perceive(sweep(scene, ugv_scan_pose(scene, "pile"), a.revs, seed), guess)
+        if res.found:
+            knocked_conf.append(next(b.confidence for b in res.bricks if b.id == kid))
+        print(f"knocked {i + 1}/{a.n_knocked}: perceive {res.found} ({res.reason}), "
+              f"knocked brick confidence {knocked_conf[-1] if res.found else None}",
+              file=log, flush=True)  # fmt: skip
     m_found, m_err = [], []
     for i in range(a.n_wall):
         seed = a.seed + 500 + i
@@ -261,6 +292,7 @@ def main() -> None:
             "trans_mean": float(t[m].mean()) if m.any() else float("nan"), "trans_p95": f(t[m], 95),
             "yaw_mean": float(y[m].mean()) if m.any() else float("nan"), "yaw_p95": f(y[m], 95),
             "bad_rate": float(bad.sum() / max(m.sum(), 1)),
+            "confident_rate": float(m.mean()),
             "all_trans_mean": float(t.mean()), "all_yaw_mean": float(y.mean()),
         }  # fmt: skip
 
@@ -274,6 +306,10 @@ def main() -> None:
         "brick_yaw_err_deg_mean": s_all.get("yaw_mean", float("nan")),
         "brick_yaw_err_deg_p95": s_all.get("yaw_p95", float("nan")),
         "bad_confidence_rate": s_all.get("bad_rate", float("nan")),
+        "confident_rate": s_all.get("n_confident", 0) / max(s_all.get("n", 0), 1),
+        "knocked_confident_rate": (
+            float(np.mean(np.array(knocked_conf) >= CONF)) if knocked_conf else float("nan")
+        ),
         "align20_ms": float(np.median(a20)) if a20 else float("nan"),
         "align20_ms_max": float(np.max(a20)) if a20 else float("nan"),
         "align20_cpu_ms": float(np.median(a20cpu)) if a20cpu else float("nan"),
@@ -282,7 +318,8 @@ def main() -> None:
         "pile": s_pile,
         "wall": s_wall,
         "perceive_s_median": float(np.median(per_scene)) if per_scene else float("nan"),
-        "n_pile": a.n_pile, "n_wall": a.n_wall, "seed": a.seed, "revs": a.revs,
+        "n_pile": a.n_pile, "n_wall": a.n_wall, "n_knocked": len(knocked_conf), "seed": a.seed,
+        "revs": a.revs,
         "wrong_pose": f">{WRONG_CM} cm or >{WRONG_DEG} deg", "confident": f">={CONF}",
     }  # fmt: skip
 

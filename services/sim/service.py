@@ -3,7 +3,9 @@
 Publishes `bw/sim/clock` at a real-time factor (1x, 10x, or as fast as possible with
 rate = 0), the ground truth on `bw/sim/world/truth` (for scoring and evaluation, never for
 perception) and brick events on `bw/sim/world/events`; the hardware peers move robots and
-grippers through RPCs under `bw/sim/world/rpc/`.
+grippers through RPCs under `bw/sim/world/rpc/`. Every simulated sensor's pose goes out as a
+`foxglove.FrameTransform` arena -> sensor on `bw/<robot>/<camera name>/pose` and
+`bw/<robot>/lidar/pose` (what the robot's own localisation and arm kinematics would give).
 """
 
 from __future__ import annotations
@@ -15,10 +17,10 @@ import msgspec
 
 from runtime import Service, keys
 from runtime.errors import ConfigError
-from runtime.foxglove import CompressedImage, RawImage
+from runtime.foxglove import CompressedImage, FrameTransform, RawImage
 from runtime.messages import Clock, Time
 from services.sim import messages as m
-from services.sim.geometry import pose
+from services.sim.geometry import frame_transform, pose
 from services.sim.scoring import ScoringConfig, score
 from services.sim.sensors import (
     CameraSimConfig,
@@ -51,6 +53,7 @@ class WorldServiceConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=Tru
     scoring: ScoringConfig = msgspec.field(default_factory=ScoringConfig)
     cameras: list[CameraSimConfig] = msgspec.field(default_factory=list)
     lidar: LidarSimConfig = msgspec.field(default_factory=LidarSimConfig)
+    sensor_pose_period: float = 0.05  # s of sim time between sensor pose messages
 
 
 def build_world(cfg: WorldServiceConfig) -> WorldState:
@@ -115,10 +118,11 @@ class WorldService(Service):
 
     async def setup(self) -> None:
         c = self.config
-        if c.rate < 0 or c.step <= 0 or c.truth_period <= 0:
+        if c.rate < 0 or c.step <= 0 or c.truth_period <= 0 or c.sensor_pose_period <= 0:
             raise ConfigError(
-                f"services.world: need rate >= 0, step > 0, truth_period > 0 "
-                f"(got {c.rate}, {c.step}, {c.truth_period})"
+                f"services.world: need rate >= 0, step > 0, truth_period > 0, "
+                f"sensor_pose_period > 0 (got {c.rate}, {c.step}, {c.truth_period}, "
+                f"{c.sensor_pose_period})"
             )
         if len(c.ugv_arm_mount) != 4:
             raise ConfigError(
@@ -142,6 +146,11 @@ class WorldService(Service):
         self._sensors = [
             self._camera_loop(cam, T) for cam, T in zip(c.cameras, mounts, strict=True)
         ]
+        # (robot, key node, attach, mount, child frame) of every sensor whose pose goes out
+        poses = [
+            (cam.robot, cam.name, cam.attach, T, f"{cam.name}_optical")
+            for cam, T in zip(c.cameras, mounts, strict=True)
+        ]
         if c.lidar.to:
             from services.sim.vlp16_peer import parse_endpoint
 
@@ -151,6 +160,9 @@ class WorldService(Service):
                 raise ConfigError(str(exc)) from None
             lidar_mount = check(c.lidar, "services.world.lidar")
             self._sensors.append(self._lidar_loop(c.lidar, lidar_mount, dest))
+            poses.append((c.lidar.robot, "lidar", c.lidar.attach, lidar_mount, "lidar"))
+        if poses:
+            self._sensors.append(self._sensor_pose_loop(poses))
         self.log.info(
             f"world: {len(self.world.scene.bricks)} bricks, rate {c.rate:g}x, step {c.step:g} s"
         )
@@ -204,6 +216,23 @@ class WorldService(Service):
                 depth_pub.put(raw)
             n += 1
             t_next = max(t_next + cam.period, self.t)
+
+    async def _sensor_pose_loop(self, sensors: list[tuple]) -> None:
+        """Every sensor's T_arena_sensor as a FrameTransform, every sensor_pose_period."""
+        node = self.node
+        pubs = [
+            (node.publisher(node.key(name, "pose", robot=robot), FrameTransform), attach, T, child)
+            for robot, name, attach, T, child in sensors
+        ]
+        robots = [robot for robot, *_ in sensors]
+        t_next = self.t
+        while True:
+            await self._until(t_next)
+            stamp = Time.from_seconds(self.t)
+            for (pub, attach, mount, child), robot in zip(pubs, robots, strict=True):
+                pub.put(frame_transform(sensor_pose(self.world, robot, attach, mount), stamp,
+                                        "arena", child))  # fmt: skip
+            t_next = max(t_next + self.config.sensor_pose_period, self.t)
 
     async def _lidar_loop(self, cfg: LidarSimConfig, mount, dest: tuple[str, int]) -> None:
         import socket

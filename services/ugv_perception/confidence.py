@@ -27,14 +27,17 @@ def brick_confidence(
     seed: int = 0,
     sigma_yaw: np.ndarray | None = None,
     sigma_xy: np.ndarray | None = None,
-    max_sigma_yaw: float = np.deg2rad(0.35),
+    max_sigma_yaw: float = np.deg2rad(0.4),
     max_sigma_xy: float = 0.005,
+    sigma_power: float = 4.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(confidence, found, expected) per brick, each (N,).
 
-    With the fit's 1-sigma yaw / xy, the ratio is scaled by min(1, (max_sigma / sigma)^2) for
-    each: a brick the scan cannot pin down (too few points for the noise, a face seen edge-on)
-    is not confident, however well its few points agree."""
+    With the fit's 1-sigma yaw / xy, the ratio is scaled by min(1, (max_sigma / sigma)^p) for
+    each (p = `sigma_power`): a brick the scan cannot pin down (too few points for the noise,
+    a face seen edge-on, a long axis with no end in view) is not confident, however well its
+    points agree. The steep fall-off keeps a brick just past the limit from scraping over
+    0.5 on a good ratio."""
     n = len(poses)
     if n == 0 or len(scan.points) == 0:
         return np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -53,7 +56,7 @@ def brick_confidence(
     found = np.bincount(lab[agree], minlength=n)
     conf = found / np.maximum(expected, min_expected)
     if sigma_yaw is not None:
-        conf = conf * np.minimum(1.0, (max_sigma_yaw / np.maximum(sigma_yaw, 1e-12)) ** 2)
+        conf = conf * np.minimum(1.0, max_sigma_yaw / np.maximum(sigma_yaw, 1e-12)) ** sigma_power
     if sigma_xy is not None:
-        conf = conf * np.minimum(1.0, (max_sigma_xy / np.maximum(sigma_xy, 1e-12)) ** 2)
+        conf = conf * np.minimum(1.0, max_sigma_xy / np.maximum(sigma_xy, 1e-12)) ** sigma_power
     return conf, found, expected

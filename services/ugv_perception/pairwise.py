@@ -8,25 +8,56 @@ from services.ugv_perception.model import rot_z
 
 
 def touching_pairs(poses: np.ndarray, sizes: np.ndarray, gap: float) -> np.ndarray:
-    """(K,2) index pairs of boxes whose surfaces come within `gap` (sampled on a 5 cm grid)."""
+    """(K,2) index pairs (i < j) of boxes whose surfaces come within `gap`.
+
+    Bricks of the world model lie flat, so each box is a vertical prism: a rectangle in the
+    ground plane times a height interval, and the distance of two of them is exactly
+    sqrt(d_xy^2 + d_z^2), d_xy the distance of the rectangles (0 when they overlap)."""
     n = len(poses)
     if n < 2:
         return np.zeros((0, 2), np.int64)
-    samples, owner = [], []
-    for j in range(n):
-        ax = [np.linspace(-0.5, 0.5, max(2, int(np.ceil(s / 0.05)) + 1)) for s in sizes[j]]
-        g = np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
-        g = g[np.any(np.abs(g) == 0.5, axis=1)] * sizes[j]
-        samples.append(g @ poses[j, :3, :3].T + poses[j, :3, 3])
-        owner.append(np.full(len(g), j))
-    pts, own = np.concatenate(samples), np.concatenate(owner)
-    from scipy.spatial import cKDTree
+    c = poses[:, :2, 3]
+    ax = poses[:, :2, 0] * (0.5 * sizes[:, 0:1])  # half-length along the brick's x
+    ay = poses[:, :2, 1] * (0.5 * sizes[:, 1:2])
+    quad = np.stack([c + ax + ay, c - ax + ay, c - ax - ay, c + ax - ay], 1)  # (n,4,2)
+    zc = poses[:, 2, 3]
+    zh = 0.5 * np.einsum("nk,nk->n", np.abs(poses[:, 2, :3]), sizes)
+    lo, hi = quad.min(1), quad.max(1)
+    i, j = np.triu_indices(n, 1)
+    cand = np.all((lo[i] <= hi[j] + gap) & (lo[j] <= hi[i] + gap), axis=1)
+    cand &= np.abs(zc[i] - zc[j]) <= zh[i] + zh[j] + gap
+    i, j = i[cand], j[cand]
+    if len(i) == 0:
+        return np.zeros((0, 2), np.int64)
+    dz = np.maximum(np.abs(zc[i] - zc[j]) - zh[i] - zh[j], 0.0)
+    dxy = np.minimum(_quad_dist(quad[i], quad[j]), _quad_dist(quad[j], quad[i]))
+    dxy[_overlap(quad[i], quad[j])] = 0.0
+    keep = np.hypot(dxy, dz) <= gap
+    return np.stack([i[keep], j[keep]], 1).astype(np.int64)
 
-    pairs = cKDTree(pts).query_pairs(gap + 0.05 * np.sqrt(2) / 2, output_type="ndarray")
-    a, b = own[pairs[:, 0]], own[pairs[:, 1]]
-    keep = a != b
-    pr = np.unique(np.sort(np.stack([a[keep], b[keep]], 1), axis=1), axis=0)
-    return pr.astype(np.int64)
+
+def _quad_dist(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(K,) smallest distance from the corners of rectangles A (K,4,2) to the edges of B."""
+    a = B
+    b = np.roll(B, -1, axis=1)
+    e = b - a  # (K,4,2) edges
+    v = A[:, :, None, :] - a[:, None, :, :]  # (K,4 corners,4 edges,2)
+    t = np.clip(np.einsum("kcei,kei->kce", v, e) / np.einsum("kei,kei->ke", e, e)[:, None], 0, 1)
+    d = v - t[..., None] * e[:, None]
+    return np.sqrt(np.min(np.einsum("kcei,kcei->kce", d, d).reshape(len(A), -1), axis=1))
+
+
+def _overlap(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(K,) whether rectangles A and B (K,4,2) intersect (separating axis test)."""
+    sep = np.zeros(len(A), bool)
+    for Q in (A, B):
+        for k in (0, 1):
+            ax = Q[:, k + 1] - Q[:, k]
+            ax = np.stack([-ax[:, 1], ax[:, 0]], 1)
+            pa = np.einsum("kci,ki->kc", A, ax)
+            pb = np.einsum("kci,ki->kc", B, ax)
+            sep |= (pa.max(1) < pb.min(1)) | (pb.max(1) < pa.min(1))
+    return ~sep
 
 
 def pairwise_terms(

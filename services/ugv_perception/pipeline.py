@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from services.ugv_perception.align import coarse_search, rough_align
-from services.ugv_perception.bricks import BrickParams, optimise_bricks
+from services.ugv_perception.bricks import AxisPrior, BrickParams, optimise_bricks
 from services.ugv_perception.confidence import brick_confidence
 from services.ugv_perception.model import Scan, WorldGuess, finite_rows, rot_z, wrap
 from services.ugv_perception.pile import principal_frame
@@ -34,8 +34,11 @@ class PipelineParams:
     # neighbour's (its own yaw stiffness is tiny next to E^R), so they are off by default.
     pile_pairs: bool = False
     # a brick whose fit is less precise than this loses confidence (see confidence.py)
-    max_sigma_yaw_deg: float = 0.35
+    max_sigma_yaw_deg: float = 0.4
     max_sigma_xy: float = 0.005
+    # 1-sigma of the wall marker's position (m): with a marker, a wall brick's position along
+    # its row is where the marker and the blueprint put it, to within this
+    marker_sigma: float = 0.005
 
 
 @dataclass(frozen=True)
@@ -158,8 +161,22 @@ def perceive(
         bp = P.bricks
         if guess.target == "pile" and not P.pile_pairs:
             bp = replace(bp, lambda_r=0.0, lambda_t=0.0)
+        prior = None
+        if guess.target == "wall" and line_dir is not None:
+            g0 = guess.brick_poses()  # where the marker puts them
+            prior = AxisPrior(g0[:, :3, 3], g0[:, :3, 0], P.marker_sigma)
         fit = optimise_bricks(
-            poses, sizes, model2, prep.scan.points, prep.normals, prep.index, gz, active, bp
+            poses,
+            sizes,
+            model2,
+            prep.scan.points,
+            prep.normals,
+            prep.index,
+            gz,
+            active,
+            bp,
+            axis_prior=prior,
+            scan_weights=prep.counts,
         )
         poses = fit.poses
         sig_yaw, sig_xy = fit.sigma_yaw, fit.sigma_xy

@@ -80,14 +80,19 @@ def crop_cube(scan: Scan, centre: np.ndarray, half: float) -> Scan:
 
 def voxel_scan(scan: Scan, voxel: float = VOXEL) -> Scan:
     """Voxel-grid filter keeping, per voxel, the centroid and one sensor origin."""
+    return voxel_scan_inverse(scan, voxel)[0]
+
+
+def voxel_scan_inverse(scan: Scan, voxel: float = VOXEL) -> tuple[Scan, np.ndarray]:
+    """`voxel_scan` and, per input point, the index of the voxel it fell into."""
     if len(scan.points) == 0:
-        return scan
+        return scan, np.zeros(0, np.int64)
     keys = voxel_keys(scan.points, voxel)
     _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
     inv = inv.ravel()
     cnt = np.bincount(inv)
     cen = np.stack([np.bincount(inv, scan.points[:, k]) for k in range(3)], 1) / cnt[:, None]
-    return Scan(cen, scan.origins[first])
+    return Scan(cen, scan.origins[first]), inv
 
 
 def scan_normals(scan: Scan, radius: float = 0.08, max_nn: int = 30) -> np.ndarray:
@@ -132,15 +137,19 @@ class Prepared:
     cropped: Scan  # voxel filtered, ground still in: its rays sample the model
     ground: Ground | None
     index: NearestIndex | None
+    # per point of `scan`: how many measurements its voxel centroid averages (the per-brick
+    # optimisation averages them further over brick faces, see correspond.face_cells)
+    counts: np.ndarray | None = None
 
 
 def prepare(scan: Scan, centre: np.ndarray, half: float, ground_dist: float = 0.08) -> Prepared:
-    s = voxel_scan(crop_cube(scan, centre, half))
+    s, vox = voxel_scan_inverse(crop_cube(scan, centre, half))
+    counts = np.bincount(vox, minlength=len(s.points)).astype(np.float64)
     cropped = s
     g = fit_ground(s.points)
     if g is not None:
         keep = g.height(s.points) > ground_dist
-        s = Scan(s.points[keep], s.origins[keep])
+        s, counts = Scan(s.points[keep], s.origins[keep]), counts[keep]
     n = scan_normals(s)
     idx = NearestIndex(s.points) if len(s.points) else None
-    return Prepared(s, n, cropped, g, idx)
+    return Prepared(s, n, cropped, g, idx, counts)
