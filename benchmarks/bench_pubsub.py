@@ -6,6 +6,10 @@ control BLOCK); the receiving process counts them (raw: in the Zenoh callback; r
 the async subscription, decoded). Latency: one message at a time between two sessions of one
 process, put to receipt.
 
+Same settings: both sides run with the allocator setting `Node.open` makes
+(`runtime.memory.tune_malloc`, a process setting, not a Zenoh one); `--no-tune-raw` leaves
+the raw processes on glibc's defaults.
+
 Last line: one JSON object with raw_/rt_ msgs/s and median latency for both sizes.
 """
 
@@ -23,6 +27,8 @@ import time
 import zenoh
 
 from runtime import Message, Node, Policy
+from runtime.foxglove import Payload
+from runtime.memory import tune_malloc
 from runtime.node import zenoh_config
 from runtime.testing import free_tcp_endpoint, loopback_config
 
@@ -31,18 +37,20 @@ class Blob(Message):
     __schema__ = "bench.Blob"
     seq: int
     t: float
-    data: bytes
+    data: Payload  # zero-copy on receive, as the Foxglove clouds and images
 
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _publisher(ep: str, size: int, n: int, typed: bool, ready, go) -> None:  # noqa: ANN001
+def _publisher(ep: str, size: int, n: int, typed: bool, ready, go, tune: bool) -> None:  # noqa: ANN001
     """Runs in its own (spawned) process, so the receiving side is measured alone."""
     if typed:
         asyncio.run(_typed_publisher(ep, size, n, ready, go))
         return
+    if tune:
+        tune_malloc()
     s = zenoh.open(zenoh_config(loopback_config(connect=[ep])))
     try:
         pub = s.declare_publisher("bench/tp", congestion_control=zenoh.CongestionControl.BLOCK)
@@ -67,10 +75,13 @@ async def _typed_publisher(ep: str, size: int, n: int, ready, go) -> None:  # no
         await asyncio.sleep(0.5)
 
 
+TUNE_RAW = True  # main() sets it from --no-tune-raw
+
+
 def _spawn_publisher(ep: str, size: int, n: int, typed: bool):  # noqa: ANN202
     ctx = mp.get_context("spawn")
     ready, go = ctx.Event(), ctx.Event()
-    proc = ctx.Process(target=_publisher, args=(ep, size, n, typed, ready, go))
+    proc = ctx.Process(target=_publisher, args=(ep, size, n, typed, ready, go, TUNE_RAW))
     proc.start()
     if not ready.wait(60):
         raise RuntimeError("publisher process did not start")
@@ -185,7 +196,12 @@ def main() -> None:
     ap.add_argument("--n-large", type=int, default=2_000)
     ap.add_argument("--n-lat", type=int, default=2_000)
     ap.add_argument("--repeat", type=int, default=3, help="best of N for throughput")
+    ap.add_argument("--no-tune-raw", action="store_true", help="raw processes on glibc defaults")
     args = ap.parse_args()
+    global TUNE_RAW
+    TUNE_RAW = not args.no_tune_raw
+    if TUNE_RAW:
+        tune_malloc()  # this process hosts the raw subscribers as well as the runtime's
     out: dict[str, float] = {}
     for label, size, n in (("100B", 100, args.n_small), ("1MB", 1_000_000, args.n_large)):
         raw = rt = 0.0

@@ -27,6 +27,7 @@ class RuntimeSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     clock: Literal["wall", "sim"] = "wall"
     log_level: Literal["debug", "info", "warning", "error"] = "info"
     shutdown_timeout: float = 2.0
+    tune_malloc: bool = True  # keep freed memory in the process (see runtime/memory.py)
 
 
 class ZenohSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

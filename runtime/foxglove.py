@@ -77,6 +77,14 @@ class PackedElementField(msgspec.Struct, kw_only=True):
     type: NumericType
 
 
+# The bulk data of clouds and images decodes zero-copy, as a read-only view into the received
+# payload (msgspec's `memoryview` support): a 1 MB cloud would otherwise be copied once more on
+# every receive. Build messages with bytes or a memoryview; read them with np.frombuffer,
+# bytes(...), len(...), slicing, or == against bytes.
+Payload = memoryview
+EMPTY = memoryview(b"")
+
+
 class PointCloud(Message):
     __schema__ = "foxglove.PointCloud"
     timestamp: Time = msgspec.field(default_factory=Time)
@@ -84,7 +92,7 @@ class PointCloud(Message):
     pose: Pose = msgspec.field(default_factory=Pose)
     point_stride: int = 0
     fields: list[PackedElementField] = msgspec.field(default_factory=list)
-    data: bytes = b""
+    data: Payload = EMPTY
 
     @classmethod
     def from_array(
@@ -130,7 +138,7 @@ class CompressedImage(Message):
     __schema__ = "foxglove.CompressedImage"
     timestamp: Time = msgspec.field(default_factory=Time)
     frame_id: str = ""
-    data: bytes = b""
+    data: Payload = EMPTY
     format: str = "jpeg"
 
 
@@ -142,7 +150,7 @@ class RawImage(Message):
     height: int = 0
     encoding: str = "rgb8"
     step: int = 0
-    data: bytes = b""
+    data: Payload = EMPTY
 
 
 class FrameTransform(Message):

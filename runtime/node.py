@@ -24,6 +24,7 @@ from . import keys
 from .clock import Clock, SimClock
 from .config import RuntimeConfig
 from .errors import BrickworkError, DecodeError, RemoteError, RpcTimeout
+from .memory import tune_malloc
 from .messages import (
     MSGPACK,
     Message,
@@ -109,6 +110,8 @@ class Node:
     ) -> AsyncIterator[Node]:
         """Open the session, yield the node, and always close everything on the way out."""
         config = config or RuntimeConfig()
+        if config.runtime.tune_malloc:
+            tune_malloc()
         session = await asyncio.to_thread(zenoh.open, zenoh_config(config))
         node = cls(session, config, name)
         try:

@@ -5,11 +5,9 @@ the consumer is waiting and no wake-up is pending: one `call_soon_threadsafe` pe
 per sample. The callback touches nothing of the sample: every attribute read crosses into
 Rust and holds the GIL the consumer needs (reading payload, encoding, key, timestamp and kind
 there halved the throughput). The buffer holds at most `maxsize` Zenoh samples, as Zenoh's own
-FIFO handler does; the payload is copied out and decoded on the consumer side. Large payloads
-are the exception: a held sample keeps Zenoh from reusing its receive buffer (1 MB samples ran
-at under half speed), so once the consumer has seen a payload over 64 KiB the callback copies
-each payload out at once, which costs nothing next to the copy itself. A sample that
-fails to decode is counted, logged (rate-limited) and skipped, and the subscription goes on.
+FIFO handler does; the payload is copied out and decoded on the consumer side (large
+payloads stay fast because `Node.open` keeps freed memory in the process: `runtime.memory`).
+A sample that fails to decode is counted, logged (rate-limited) and skipped, and the subscription goes on.
 """
 
 from __future__ import annotations
@@ -56,29 +54,6 @@ class Received(Generic[M]):
         self.key = key
         self.timestamp = timestamp
         self.receive_time = receive_time
-
-
-_COPY_ABOVE = 64 * 1024
-
-
-class _Bytes(bytes):
-    """A payload already copied out of Zenoh, read like a ZBytes."""
-
-    def to_bytes(self) -> bytes:
-        return self
-
-
-class _Copied:
-    """A sample whose payload was copied out in the callback (see the module docstring)."""
-
-    __slots__ = ("payload", "encoding", "key_expr", "timestamp", "kind")
-
-    def __init__(self, sample: Any) -> None:
-        self.payload = _Bytes(sample.payload.to_bytes())
-        self.encoding = sample.encoding
-        self.key_expr = sample.key_expr
-        self.timestamp = sample.timestamp
-        self.kind = sample.kind
 
 
 class _RateLimitedLog:
@@ -132,7 +107,6 @@ class Subscription(Generic[M]):
         self._bad_log = _RateLimitedLog(log)
         self._fast_encoding = zenoh.Encoding(MSGPACK).with_schema(msg_type.__schema__)
         self._fast_decoder = msgspec.msgpack.Decoder(msg_type)
-        self._copy_in_callback = False
 
     # -- Zenoh thread ---------------------------------------------------------------------
     # Lock-free on the hot path: deque append/popleft are atomic, and the consumer publishes
@@ -156,7 +130,7 @@ class Subscription(Generic[M]):
                     self.dropped += 1
                 except IndexError:  # the consumer emptied it meanwhile
                     pass
-        buf.append(_Copied(sample) if self._copy_in_callback else sample)
+        buf.append(sample)
         self.received += 1
         if self._waiter is not None and not self._wake_pending:
             self._wake_pending = True
@@ -184,8 +158,6 @@ class Subscription(Generic[M]):
 
     def _decode(self, sample: Any) -> M | None:
         payload = sample.payload.to_bytes()
-        if len(payload) > _COPY_ABOVE:
-            self._copy_in_callback = True
         encoding = sample.encoding
         try:
             if encoding == self._fast_encoding:
@@ -251,10 +223,22 @@ class Subscription(Generic[M]):
 
     async def recv(self, timeout: float | None = None) -> M:
         """The next message that decodes. Raises TimeoutError after `timeout` seconds."""
+        buf = self._buf
         while True:
-            sample = self._pop() if self._buf else None
-            if sample is None:
+            # fast path, inlined: a buffered sample of the expected encoding
+            try:
+                sample = buf.popleft()
+            except IndexError:
                 sample = await self._next_sample(timeout)
+            else:
+                if self._producer_waiting:
+                    with self._not_full:
+                        self._not_full.notify()
+            if sample.encoding == self._fast_encoding:
+                try:
+                    return self._fast_decoder.decode(sample.payload.to_bytes())
+                except (msgspec.DecodeError, msgspec.ValidationError):
+                    pass  # _decode counts and reports it
             msg = self._decode(sample)
             if msg is not None:
                 return msg

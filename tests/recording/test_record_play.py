@@ -129,9 +129,11 @@ def test_replay_delivers_equal_messages_in_order_with_original_timing(tmp_path):
 
     t_log = sorted(m.log_time / 1e9 for _, _, m in scan(path))
     t_got = sorted(t for _, _, t in got)
-    rel_log = [t - t_log[0] for t in t_log]
-    rel_got = [t - t_got[0] for t in t_got]
-    errs = sorted(abs(a - b) for a, b in zip(rel_log, rel_got, strict=True))
+    # against the median offset, not the first message's: one slow first delivery (route set-up
+    # on a loaded machine) must not shift every other message's error
+    offsets = sorted(g - log for log, g in zip(t_log, t_got, strict=True))
+    offset = offsets[len(offsets) // 2]
+    errs = sorted(abs(g - log - offset) for log, g in zip(t_log, t_got, strict=True))
     p95 = errs[int(0.95 * len(errs))]
     assert p95 < 0.005, f"p95 timing error {p95 * 1e3:.2f} ms"
     assert errs[-1] < 0.02, f"max timing error {errs[-1] * 1e3:.2f} ms"

@@ -104,3 +104,28 @@ def test_point_cloud_packs_and_unpacks_structured_arrays():
     assert [f.type for f in pc.fields] == [7, 7, 7, 3]
     back = decode(encode(pc), "application/msgpack;foxglove.PointCloud", fx.PointCloud).to_array()
     assert np.array_equal(back["x"], pts["x"])
+
+
+def test_cloud_and_image_data_decode_zero_copy_and_compare_as_bytes():
+    img = fx.CompressedImage(
+        timestamp=Time(sec=2), frame_id="cam", data=b"\xff\xd8jpeg", format="jpeg"
+    )
+    wire = encode(img)
+    back = decode(wire, "application/msgpack;foxglove.CompressedImage", fx.CompressedImage)
+    assert isinstance(back.data, memoryview) and back.data.obj is wire  # a view, not a copy
+    assert back.data == b"\xff\xd8jpeg" and bytes(back.data) == b"\xff\xd8jpeg"
+    assert back == img  # equal to the message that was sent with bytes
+    j = decode(
+        msgpack_to_json(wire), "application/json;foxglove.CompressedImage", fx.CompressedImage
+    )
+    assert j.data == b"\xff\xd8jpeg"  # replayed JSON (base64) decodes to the same
+
+
+def test_allocator_tuning_is_taken_on_glibc():
+    import platform
+
+    from runtime.memory import tune_malloc
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt is glibc's")
+    assert tune_malloc() is True
