@@ -25,9 +25,7 @@ class Link(Protocol):
         self, key: str, request: Message, resp_type: type[R], *, timeout: float = ...
     ) -> R: ...
 
-    async def next_message(
-        self, key: str, msg_type: type[R], *, newer_than: float, timeout: float
-    ) -> R | None: ...
+    async def next_message(self, key: str, msg_type: type[R], *, timeout: float) -> R | None: ...
 
     def now(self) -> float: ...
 
@@ -47,24 +45,21 @@ class NodeLink:
             self.node.key(key), request, resp_type, timeout=timeout or self.rpc_timeout
         )
 
-    async def next_message(
-        self, key: str, msg_type: type[R], *, newer_than: float, timeout: float
-    ) -> R | None:
-        """The first sample stamped after `newer_than` (the topic's `stamp` field), or None."""
+    async def next_message(self, key: str, msg_type: type[R], *, timeout: float) -> R | None:
+        """The first sample that arrives after this call (what is buffered is older), or None.
+
+        Arrival order, not the sample's stamp, decides: the publisher's clock is not ours."""
         sub = self._subs.get(key)
         if sub is None:
             sub = self._subs[key] = self.node.subscribe(
                 self.node.key(key), msg_type, maxsize=1, policy=Policy.KEEP_LATEST
             )
-        deadline = self.now() + timeout
-        while (left := deadline - self.now()) > 0:
-            try:
-                msg = await sub.recv(timeout=left)
-            except (TimeoutError, BrickworkError):
-                return None
-            if msg is not None and getattr(msg, "stamp", newer_than + 1) > newer_than:
-                return msg
-        return None
+        else:
+            sub.latest()  # drop the sample that came before the question
+        try:
+            return await sub.recv(timeout=timeout)
+        except (TimeoutError, BrickworkError):
+            return None
 
     def now(self) -> float:
         return self.node.clock.now()
@@ -97,9 +92,7 @@ class DirectLink:
             raise RemoteError(key, type(exc).__name__, str(exc)) from None
         return msgspec.msgpack.decode(msgspec.msgpack.encode(resp), type=resp_type)
 
-    async def next_message(
-        self, key: str, msg_type: type[R], *, newer_than: float, timeout: float
-    ) -> R | None:
+    async def next_message(self, key: str, msg_type: type[R], *, timeout: float) -> R | None:
         make = self.topics.get(key)
         return None if make is None else msgspec.convert(msgspec.to_builtins(make()), msg_type)
 

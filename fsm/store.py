@@ -11,8 +11,10 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import sqlite3
 import struct
+import tempfile
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -202,47 +204,57 @@ class MissionStore:
 
     @staticmethod
     def _validate(path: Path, robot: str) -> None:
-        """Check an existing file read-only, so that a bad file is left exactly as it is."""
+        """Check an existing file without changing it: a bad file is left exactly as it is."""
         _check_header(path)
-        try:
+        wal, shm = path.with_name(path.name + "-wal"), path.with_name(path.name + "-shm")
+        if not (wal.exists() or shm.exists()):
             MissionStore._validate_ro(path, robot)
-        except StoreError as exc:
-            wal = path.with_name(path.name + "-wal")
-            if "readonly" not in str(exc) or not wal.exists():
-                raise
-            # A writer was killed: only a read-write connection may replay its WAL (the
-            # committed transactions). The header already passed; replay, then check again.
+            return
+        # A writer was killed: its last commits are in the WAL. Reading them writes (a
+        # read-write connection replays the WAL; even a read-only one updates the -shm
+        # index), so judge a copy of the file and its WAL in a scratch directory: the file,
+        # its -wal and its -shm stay byte for byte; the real open replays it once it passed.
+        with tempfile.TemporaryDirectory(prefix="bw-store-check-") as scratch:
+            copy = Path(scratch) / path.name
             try:
-                db = _connect(path, readonly=False)
+                shutil.copyfile(path, copy)
+                if wal.exists():
+                    shutil.copyfile(wal, copy.with_name(copy.name + "-wal"))
+            except OSError as e:
+                raise StoreError(f"mission store {path}: cannot check its WAL ({e})") from None
+            try:
+                db = _connect(copy, readonly=False)
                 db.execute("SELECT count(*) FROM sqlite_master").fetchone()
                 db.close()
             except sqlite3.Error as e:
                 raise StoreError(f"mission store {path}: cannot replay its WAL ({e})") from None
-            MissionStore._validate_ro(path, robot)
+            MissionStore._validate_ro(copy, robot, shown=path)
 
     @staticmethod
-    def _validate_ro(path: Path, robot: str) -> None:
+    def _validate_ro(path: Path, robot: str, shown: Path | None = None) -> None:
+        """Check `path` read-only; errors name `shown` (the real file when `path` is a copy)."""
+        real = shown or path
         try:
             db = _connect(path, readonly=True)
         except sqlite3.Error as e:
-            raise StoreError(f"mission store {path}: cannot open ({e})") from None
+            raise StoreError(f"mission store {real}: cannot open ({e})") from None
         try:
             version = db.execute("PRAGMA user_version").fetchone()[0]
             if version > SCHEMA_VERSION:
                 raise StoreError(
-                    f"mission store {path}: schema version {version} is newer than this "
+                    f"mission store {real}: schema version {version} is newer than this "
                     f"brickwork ({SCHEMA_VERSION}); upgrade brickwork or move the file away"
                 )
             check = db.execute("PRAGMA quick_check").fetchall()
             if check != [("ok",)]:
                 why = " ".join(str(check[0][0]).split())
-                raise StoreError(f"mission store {path}: corrupt ({why})")
+                raise StoreError(f"mission store {real}: corrupt ({why})")
             row = db.execute("SELECT value FROM meta WHERE key = 'robot'").fetchone()
             if row is None or row[0] != robot:
                 owner = row[0] if row else "nobody"
-                raise StoreError(f"mission store {path}: belongs to robot {owner!r}, not {robot!r}")
+                raise StoreError(f"mission store {real}: belongs to robot {owner!r}, not {robot!r}")
         except sqlite3.Error as e:
-            raise StoreError(f"mission store {path}: corrupt ({e})") from None
+            raise StoreError(f"mission store {real}: corrupt ({e})") from None
         finally:
             db.close()
 

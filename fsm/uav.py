@@ -11,14 +11,16 @@ refusal, low battery (return, land, swap, go on).
 from __future__ import annotations
 
 import asyncio
+import math
 from typing import Any, ClassVar
 
 import msgspec
 
+from fsm import frames
 from fsm import interfaces as api
 from fsm.bricks import COLOUR, Status, pile_key
-from fsm.machine import MissionMachine, Row
-from runtime import RemoteError
+from fsm.machine import MachineFailed, MissionMachine, Row
+from runtime import RemoteError, RpcTimeout
 
 GROUPS: dict[str, list[str]] = {
     "": ["idle", "done", "failed"],
@@ -97,6 +99,7 @@ SEARCH_PATTERN = [(0, 0), (4, 0), (4, 4), (0, 4), (-4, 4), (-4, 0), (-4, -4), (0
 
 
 class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    # world ENU x, y, z, yaw of the autopilot's home: the flight service's north/east origin
     home: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     pile: list[float] = msgspec.field(default_factory=lambda: [15.0, -10.0])  # last known pile x, y
     wall: list[float] = msgspec.field(
@@ -110,7 +113,9 @@ class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     search_alt: float = 4.0
     max_attempts: int = 3  # grasps of one brick before it is skipped
     max_looks: int = 9  # search waypoints / wall looks in a row before giving up
-    low_battery: float = 0.25
+    low_battery: float = 0.25  # fraction of a full battery
+    pile_radius: float = 8.0  # m around the pile within which a track is a pile brick
+    land_timeout: float = 60.0  # s from the land command to on the ground
 
 
 def uav_slots(cfg: UavMissionConfig) -> list[dict[str, Any]]:
@@ -131,7 +136,16 @@ def uav_slots(cfg: UavMissionConfig) -> list[dict[str, Any]]:
 
 
 def at_wall(wall: list[float], rel: list[float], dz: float = 0.0) -> list[float]:
-    return [wall[0] + rel[0], wall[1] + rel[1], wall[2] + rel[2] + dz, wall[3]]
+    """A pose relative to the wall segment's frame, `dz` above, in the world."""
+    x, y, z, yaw = frames.in_frame(wall, rel)
+    return [x, y, z + dz, yaw]
+
+
+def track_confidence(t: api.BrickTrackMsg) -> float:
+    """How sure the tracker is of a brick: 1 for a point estimate, falling with its spread."""
+    cov = t.covariance
+    spread = math.sqrt(max(cov[0], 0.0) + max(cov[5], 0.0)) if len(cov) >= 6 else 1.0
+    return round(1.0 / (1.0 + 10.0 * spread), 4)
 
 
 class UavMachine(MissionMachine):
@@ -151,21 +165,56 @@ class UavMachine(MissionMachine):
                 "wall": list(self.cfg.wall), "in_air": False, "grasped": False, "counters": {}}  # fmt: skip
 
     def fault_event(self, state: str, exc: RemoteError) -> str | None:
-        kinds = {"LostTrack": "lost_track", "Geofence": "geofence"}
-        if exc.kind in kinds:
-            self.count(kinds[exc.kind])
-            return kinds[exc.kind]
+        if exc.kind == api.GEOFENCE:
+            self.count("geofence")
+            return "geofence"
         return None
 
-    async def rpc(self, key: str, req: msgspec.Struct, resp: type) -> Any:
-        return await self.link.call(key, req, resp)
+    async def rpc(self, key: str, req: msgspec.Struct) -> Any:
+        return await self.link.call(key, req, api.UAV_RPCS[key][1])
 
-    async def fly(self, key: str, req: msgspec.Struct, ok: str) -> str:
-        """A flight RPC; low battery preempts whatever was next."""
-        st = await self.rpc(key, req, api.FlightState)
-        if st.in_air and st.battery < self.cfg.low_battery and self.ctx["mode"] != "home":
+    # ---- what the UAV senses: the flight state, the tracker, the wall ----------------------
+    async def flight_state(self) -> api.FlightState:
+        st = await self.link.next_message(api.FLIGHT_TOPIC, api.FlightState, timeout=2.0)
+        if st is None:
+            raise RpcTimeout(api.FLIGHT_TOPIC, 2.0)
+        return st
+
+    async def tracks(self) -> list[dict[str, Any]] | None:
+        """Tracks of the tracker's next message, as {id, type, pose, confidence}; None if none came."""
+        msg = await self.link.next_message(api.TRACKS, api.BrickTracks, timeout=2.0)
+        if msg is None:
+            return None
+        return [{"id": t.id, "type": t.type, "pose": [*t.position[:3], t.yaw],
+                 "confidence": track_confidence(t)} for t in msg.tracks]  # fmt: skip
+
+    def track_at(
+        self, tracks: list[dict[str, Any]], pose: Any, type_: str, tol: float = 0.15
+    ) -> bool:
+        return any(t["type"] == type_ and frames.dist2(t["pose"], pose) < tol for t in tracks)
+
+    async def goto(self, pose: list[float], ok: str) -> str:
+        """Fly to a world (ENU) pose; low battery preempts whatever was next."""
+        n, e, alt, yaw = frames.enu_to_flight(self.cfg.home, pose)
+        await self.rpc(api.GOTO, api.Goto(north=n, east=e, altitude=alt, yaw_deg=yaw))
+        st = await self.flight_state()
+        self.ctx["grasped"] = st.grasp_switch
+        in_air = st.landed_state != "ON_GROUND"
+        if (
+            in_air
+            and st.battery_percent / 100.0 < self.cfg.low_battery
+            and self.ctx["mode"] != "home"
+        ):
             return "low_battery"
         return ok
+
+    async def climb(self, altitude: float) -> None:
+        st = await self.flight_state()
+        await self.rpc(api.GOTO, api.Goto(north=st.north, east=st.east, altitude=altitude - self.cfg.home[2],
+                                          yaw_deg=st.yaw_deg))  # fmt: skip
+
+    async def magnet(self, on: bool) -> None:
+        await self.rpc(api.MAGNET, api.MagnetGrip(on=on))
 
     def next_slot(self) -> dict[str, Any] | None:
         placed = {b.slot for b in self.bricks.values() if b.status == Status.PLACED}
@@ -180,7 +229,7 @@ class UavMachine(MissionMachine):
 
     # ---- flight --------------------------------------------------------------------------
     async def act_takeoff(self) -> str:
-        await self.rpc(api.TAKEOFF, api.Ascend(altitude=self.cfg.cruise_alt), api.FlightState)
+        await self.rpc(api.TAKEOFF, api.Takeoff(altitude=self.cfg.cruise_alt))
         self.ctx["in_air"] = True
         if self.ctx["verify"] is not None:
             return (
@@ -194,18 +243,23 @@ class UavMachine(MissionMachine):
     async def act_return_home(self) -> str:
         self.ctx["mode"] = "home" if self.ctx["mode"] != "finish" else "finish"
         h = self.cfg.home
-        return await self.fly(
-            api.FLY_TO, api.FlyTo(pose=[h[0], h[1], self.cfg.cruise_alt, h[3]]), "arrived"
-        )
+        return await self.goto([h[0], h[1], h[2] + self.cfg.cruise_alt, h[3]], "arrived")
 
     async def act_land(self) -> str:
-        await self.rpc(api.LAND, api.Empty(), api.FlightState)
+        await self.rpc(api.LAND, api.FlightEmpty())
+        t0 = self.link.now()
+        while (await self.flight_state()).landed_state != "ON_GROUND":
+            if self.link.now() - t0 > self.cfg.land_timeout:
+                raise MachineFailed(
+                    f"uav: not on the ground {self.cfg.land_timeout:g} s after land"
+                )
+            await asyncio.sleep(0.05)
         self.ctx["in_air"] = False
         return "finished" if self.ctx["mode"] == "finish" else "landed"
 
     async def act_swap_battery(self) -> str:
-        st = await self.rpc(api.FLIGHT_STATE, api.Empty(), api.FlightState)
-        if st.battery < 0.9:  # the crew swaps it during the reset that landing at home asks for
+        st = await self.flight_state()
+        if st.battery_percent < 90.0:  # the crew swaps it during the reset landing at home asks for
             await asyncio.sleep(0.05)
             return self.looked("wait")
         self.ctx.update(mode="search", looks=0)
@@ -215,23 +269,19 @@ class UavMachine(MissionMachine):
     async def act_fly_to_pile(self) -> str:
         self.ctx.update(mode="search", wp=0, looks=0)
         p = self.cfg.pile
-        return await self.fly(
-            api.FLY_TO, api.FlyTo(pose=[p[0], p[1], self.cfg.search_alt, 0.0]), "arrived"
-        )
+        return await self.goto([p[0], p[1], self.cfg.search_alt, 0.0], "arrived")
 
     async def act_search_pattern(self) -> str:
         wp = SEARCH_PATTERN[self.ctx["wp"] % len(SEARCH_PATTERN)]
         p = self.cfg.pile
-        ev = await self.fly(
-            api.FLY_TO, api.FlyTo(pose=[p[0] + wp[0], p[1] + wp[1], self.cfg.search_alt, 0.0]), "ok"
-        )
+        ev = await self.goto([p[0] + wp[0], p[1] + wp[1], self.cfg.search_alt, 0.0], "ok")
         if ev != "ok":
             return ev
-        since = self.link.now()
-        msg = await self.link.next_message(
-            api.TRACKS, api.BrickTracks, newer_than=since, timeout=2.0
-        )
-        self.ctx["tracks"] = msgspec.to_builtins(msg.tracks) if msg is not None else []
+        tracks = await self.tracks() or []
+        # only bricks of the pile: the wall's bricks are tracked too
+        self.ctx["tracks"] = [
+            t for t in tracks if frames.dist2(t["pose"], p) < self.cfg.pile_radius
+        ]
         self.ctx["wp"] += 1
         return "seen" if self.ctx["tracks"] else self.looked("not_seen")
 
@@ -262,28 +312,30 @@ class UavMachine(MissionMachine):
     # ---- grasp ---------------------------------------------------------------------------
     async def act_approach(self) -> str:
         b = self.target_brick()
-        return await self.fly(
-            api.FLY_TO, api.FlyTo(pose=[b.pose[0], b.pose[1], 2.0, b.pose[3]]), "above"
-        )
+        return await self.goto([b.pose[0], b.pose[1], 2.0, b.pose[3]], "above")
 
     async def act_descend(self) -> str:
         b = self.target_brick()
-        req = api.Descend(
-            target=[b.pose[0], b.pose[1], b.pose[2] + 0.1, b.pose[3]],
-            track=self.ctx["target"]["track"],
-        )
+        tracks = await self.tracks()
+        if tracks is None or not self.track_at(tracks, b.pose, b.type):
+            self.count("lost_track")  # the brick left the view: search again
+            return "lost_track"
+        await self.magnet(True)
         # no low-battery preemption between touching a brick and checking the grasp: the
         # machine must know what it holds before it flies anywhere
-        await self.rpc(api.DESCEND, req, api.FlightState)
+        n, e, alt, yaw = frames.enu_to_flight(
+            self.cfg.home, [b.pose[0], b.pose[1], b.pose[2] + 0.1, b.pose[3]]
+        )
+        await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))  # fmt: skip
         return "touched"
 
     async def act_lift(self) -> str:
-        await self.rpc(api.ASCEND, api.Ascend(altitude=3.0), api.FlightState)
+        await self.climb(3.0)
         return "lifted"
 
     async def act_check_grasp(self) -> str:
-        g = await self.rpc(api.UAV_GRIPPER_STATE, api.Empty(), api.UavGripper)
-        if not g.grasped:
+        if not (await self.flight_state()).grasp_switch:
+            await self.magnet(False)
             return "missed"
         self.mark_target_held()
         return "held"
@@ -304,47 +356,46 @@ class UavMachine(MissionMachine):
 
     async def act_fly_to_wall(self) -> str:
         self.ctx["mode"] = "transport"
-        pose = at_wall(self.ctx["wall"], self.slot_plan()["rel"], 3.0)
-        ev = await self.fly(api.FLY_TO, api.FlyTo(pose=pose), "arrived")
-        g = await self.rpc(api.UAV_GRIPPER_STATE, api.Empty(), api.UavGripper)
-        return ev if g.grasped else "dropped"
+        ev = await self.goto(at_wall(self.ctx["wall"], self.slot_plan()["rel"], 3.0), "arrived")
+        return ev if self.ctx["grasped"] else "dropped"
 
     async def act_find_segment(self) -> str:
-        w = await self.rpc(api.FIND_WALL, api.FindWall(guess=self.ctx["wall"]), api.WallSegment)
-        if not w.found:
+        w = await self.link.next_message(api.WALL, api.WallMsg, timeout=2.0)
+        if w is None or not w.found:
             return self.looked("lost")
-        self.ctx.update(wall=w.pose, looks=0)
+        self.ctx.update(wall=[w.x, w.y, self.cfg.wall[2], w.yaw], looks=0)
         return "found"
 
     async def act_lost_wall(self) -> str:
         self.count("lost_wall")
         off = SEARCH_PATTERN[self.ctx["looks"] % len(SEARCH_PATTERN)]
         w = self.cfg.wall
-        return await self.fly(
-            api.FLY_TO, api.FlyTo(pose=[w[0] + off[0], w[1] - 4 + off[1], 5.0, 0.0]), "search"
-        )
+        return await self.goto([w[0] + off[0], w[1] - 4 + off[1], 5.0, 0.0], "search")
 
     async def act_approach_place(self) -> str:
-        pose = at_wall(self.ctx["wall"], self.slot_plan()["rel"], 1.5)
-        return await self.fly(api.FLY_TO, api.FlyTo(pose=pose), "above")
+        return await self.goto(at_wall(self.ctx["wall"], self.slot_plan()["rel"], 1.5), "above")
 
     async def act_place(self) -> str:
-        pose = at_wall(self.ctx["wall"], self.slot_plan()["rel"], 0.2)
-        ev = await self.fly(api.DESCEND, api.Descend(target=pose), "ok")
-        if ev != "ok":
-            return ev
-        await self.rpc(api.RELEASE, api.Empty(), api.UavGripper)
+        n, e, alt, yaw = frames.enu_to_flight(self.cfg.home, at_wall(self.ctx["wall"], self.slot_plan()["rel"], 0.2))  # fmt: skip
+        await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))
+        await self.magnet(False)
         return "released"
+
+    async def slot_seen(self, slot: dict[str, Any]) -> bool | None:
+        """Whether the tracker sees a brick of the slot's type on it; None if no tracks came.
+        (Nothing senses a wall slot directly; a brick on it is tracked like any other.)"""
+        tracks = await self.tracks()
+        if tracks is None:
+            return None
+        return self.track_at(tracks, at_wall(self.ctx["wall"], slot["rel"]), slot["type"])
 
     async def act_verify_place(self) -> str:
         t = self.ctx["target"]
-        await self.rpc(api.ASCEND, api.Ascend(altitude=self.ctx["wall"][2] + 2.0), api.FlightState)
-        w = await self.rpc(
-            api.FIND_WALL, api.FindWall(guess=self.ctx["wall"], slot=t["slot"]), api.WallSegment
-        )
-        if not w.found:
+        await self.climb(self.ctx["wall"][2] + 2.0)
+        seen = await self.slot_seen(self.slot_plan())
+        if seen is None:
             return self.looked("look_again")
-        if not w.slot_occupied:
+        if not seen:
             return "missed"
         self.update(t["brick"], status=Status.PLACED, slot=t["slot"], pose_source="wall_plan",
                     pose=tuple(at_wall(self.ctx["wall"], self.slot_plan()["rel"])))  # fmt: skip
@@ -357,13 +408,14 @@ class UavMachine(MissionMachine):
         self.update(self.ctx["target"]["brick"], status=Status.DROPPED)
         self.ctx["target"] = None
         self.count("dropped")
+        await self.magnet(False)
         return "search"
 
     async def act_lost_track(self) -> str:
         t = self.ctx["target"]
         if t is not None and self.target_brick().status != Status.HELD:
             self.ctx["target"] = None
-        await self.rpc(api.ASCEND, api.Ascend(altitude=self.cfg.search_alt), api.FlightState)
+        await self.climb(self.cfg.search_alt)
         return "search"
 
     async def act_geofence_refused(self) -> str:
@@ -386,9 +438,8 @@ class UavMachine(MissionMachine):
 
     # ---- recovery ------------------------------------------------------------------------
     async def act_check_status(self) -> str:
-        st = await self.rpc(api.FLIGHT_STATE, api.Empty(), api.FlightState)
-        g = await self.rpc(api.UAV_GRIPPER_STATE, api.Empty(), api.UavGripper)
-        self.ctx.update(in_air=st.in_air, grasped=g.grasped)
+        st = await self.flight_state()
+        self.ctx.update(in_air=st.landed_state != "ON_GROUND", grasped=st.grasp_switch)
         return "checked"
 
     async def act_locate(self) -> str:
@@ -415,19 +466,11 @@ class UavMachine(MissionMachine):
     async def act_check_pile(self) -> str:
         v = self.ctx["verify"]
         b = self.bricks[v["brick"]]
-        await self.rpc(
-            api.FLY_TO,
-            api.FlyTo(pose=[b.pose[0], b.pose[1], self.cfg.search_alt, 0.0]),
-            api.FlightState,
-        )
-        since = self.link.now()
-        msg = await self.link.next_message(
-            api.TRACKS, api.BrickTracks, newer_than=since, timeout=2.0
-        )
-        if msg is None:
+        await self.goto([b.pose[0], b.pose[1], self.cfg.search_alt, 0.0], "ok")
+        tracks = await self.tracks()
+        if tracks is None:
             return self.looked("look_again")
-        there = any(pile_key(t.pose) == b.key for t in msg.tracks)
-        if not there:
+        if not any(pile_key(t["pose"]) == b.key for t in tracks):
             self.update(b.id, status=Status.DROPPED)
         self.ctx.update(verify=None, looks=0)
         return "verified"
@@ -436,19 +479,15 @@ class UavMachine(MissionMachine):
         v = self.ctx["verify"]
         if v is None:
             return "verified"
-        rel = next(s["rel"] for s in self.plan if s["slot"] == v["slot"])
-        await self.rpc(
-            api.FLY_TO, api.FlyTo(pose=at_wall(self.ctx["wall"], rel, 3.0)), api.FlightState
-        )
-        w = await self.rpc(
-            api.FIND_WALL, api.FindWall(guess=self.ctx["wall"], slot=v["slot"]), api.WallSegment
-        )
-        if not w.found:
+        slot = next(s for s in self.plan if s["slot"] == v["slot"])
+        await self.goto(at_wall(self.ctx["wall"], slot["rel"], 3.0), "ok")
+        seen = await self.slot_seen(slot)
+        if seen is None:
             return self.looked("look_again")
         placed_here = any(
             b.slot == v["slot"] and b.status == Status.PLACED for b in self.bricks.values()
         )
-        if w.slot_occupied and not placed_here:
+        if seen and not placed_here:
             self.update(v["brick"], status=Status.PLACED, slot=v["slot"], pose_source="wall_view")
         else:
             self.update(v["brick"], status=Status.DROPPED)

@@ -8,14 +8,18 @@ a bin in the reverse of the order they are built in.
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import msgspec
 
+from fsm import frames
 from fsm import interfaces as api
-from fsm.bricks import COLOUR, Status, pile_key
+from fsm.bricks import COLOUR, Status
+from fsm.layout import BINS_PER_COMPARTMENT, PileRow, default_rows, pile_layout, segment_plan
 from fsm.machine import MissionMachine, Row
-from runtime import RemoteError
+from runtime import RemoteError, RpcTimeout
+from services.vocab import BRICK_HEIGHT
 
 # ---- the table ---------------------------------------------------------------------------
 GROUPS: dict[str, list[str]] = {
@@ -62,6 +66,7 @@ TRANSITIONS: list[Row] = [
     ("detected", S + "detect_pile", S + "align_pile"),
     ("nothing", S + "detect_pile", S + "detect_pile"),
     ("aligned", S + "align_pile", M + "select_brick"),
+    ("nothing", S + "align_pile", S + "detect_pile"),
     ("target", M + "select_brick", M + "approach"),
     ("holding", M + "select_brick", M + "lift"),
     ("reperceive", M + "select_brick", S + "detect_pile"),
@@ -122,23 +127,36 @@ TRANSITIONS: list[Row] = [
 
 
 class UgvMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
-    pile: list[float] = msgspec.field(default_factory=lambda: [10.0, 5.0, 0.0])  # x, y, yaw
-    pile_stand: list[float] = msgspec.field(default_factory=lambda: [10.0, 3.5, 1.5708])
+    # what the machine expects before it looks (arena frame, x, y, yaw)
+    pile: list[float] = msgspec.field(default_factory=lambda: [10.0, 5.0, 0.0])
+    pile_stand: list[float] = msgspec.field(default_factory=lambda: [10.0, 1.5, 1.5708])
+    pile_rows: list[PileRow] = msgspec.field(default_factory=default_rows)
+    pile_row_gap: float = 0.4  # m between the pile's rows along its X
     start: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0])
     marker: list[float] = msgspec.field(default_factory=lambda: [20.0, 10.0, 0.0])
     blueprint: list[str] = msgspec.field(default_factory=lambda: ["R R G B R G R"] * 5)
     segments: list[str] = msgspec.field(default_factory=lambda: ["orange", "colour"])
+    # the robot
+    odom_origin: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0])  # arena
+    arm_mount: list[float] = msgspec.field(default_factory=lambda: [0.35, 0.0, 0.45, 0.0])
+    # floor of the bin each compartment's belt brings into reach, arm base frame x, y, z
+    storage_bins: list[list[float]] = msgspec.field(
+        default_factory=lambda: [[-0.45, -0.35, -0.2], [-0.45, 0.0, -0.2], [-0.45, 0.35, -0.2]]
+    )
+    stand_distance: float = 1.0  # m from the wall's centre line to the base when building
+    pick_distance: float = 0.9  # m from a pile brick to the base when picking it
+    present: float = 0.3  # align confidence from which a brick counts as there
     max_attempts: int = 3  # picks of one brick before it is skipped as unusable
     max_looks: int = 4  # perceptions in a row that find nothing before giving up
 
 
-def _up(pose: list[float] | tuple[float, ...], dz: float) -> list[float]:
-    return [pose[0], pose[1], pose[2] + dz, pose[3]]
+H = BRICK_HEIGHT
+ABOVE = 0.3  # m above a brick's top for approaches and lifts
+CLEAR = 1.2  # m above a bin's floor: over the storage, clear of every stack
 
 
-def bin_pose(bin_: int, level: int) -> list[float]:
-    """A bin's stack top in the storage frame: 20.5 cm bins, 20 cm bricks."""
-    return [bin_ * 0.205, 0.0, 0.2 * level + 0.2, 0.0]
+def reached(r: api.MoveResult, target: list[float], tol: float = 0.01) -> bool:
+    return all(abs(a - b) <= tol for a, b in zip(r.tcp_pose[:3], target[:3], strict=False))
 
 
 class UgvMachine(MissionMachine):
@@ -150,27 +168,63 @@ class UgvMachine(MissionMachine):
         self, store: Any, link: Any, config: UgvMissionConfig | None = None, **kw: Any
     ) -> None:
         self.cfg = config or UgvMissionConfig()
+        self.layout = pile_layout(self.cfg.pile_rows, self.cfg.pile_row_gap)
         super().__init__(store, link, **kw)
 
     def initial_ctx(self) -> dict[str, Any]:
         return {"seg": 0, "mode": "plan", "plan": None, "stand": 0, "target": None,
-                "verify": None, "seen": [], "looks": 0, "marker": None, "counters": {}}  # fmt: skip
+                "verify": None, "seen": [], "looks": 0, "marker": None, "pile": None,
+                "base": list(self.cfg.start), "counters": {}}  # fmt: skip
 
     def fault_event(self, state: str, exc: RemoteError) -> str | None:
-        if exc.kind == "ProtectiveStop":
+        if exc.kind == api.PROTECTIVE_STOP:
             self.count("protective_stops")
             return "protective_stop"
         return None
 
     # ---- helpers -------------------------------------------------------------------------
-    async def rpc(self, key: str, req: msgspec.Struct, resp: type) -> Any:
-        return await self.link.call(key, req, resp)
+    async def rpc(self, key: str, req: msgspec.Struct) -> Any:
+        return await self.link.call(key, req, api.UGV_RPCS[key][1])
+
+    async def contact_closed(self) -> bool:
+        """The gripper's contact switch, from a sample of its state topic newer than this call."""
+        g = await self.link.next_message(api.GRIPPER_TOPIC, api.GripperState, timeout=2.0)
+        if g is None:
+            raise RpcTimeout(api.GRIPPER_TOPIC, 2.0)
+        return g.contact
+
+    def arm(self) -> list[float]:
+        return frames.arm_frame(self.ctx["base"], self.cfg.arm_mount, self.cfg.odom_origin)
+
+    async def drive(self, arena_pose: list[float]) -> None:
+        odom = frames.compose2(frames.inverse2(self.cfg.odom_origin), arena_pose)
+        st = await self.rpc(api.DRIVE_TO, api.DriveTo(pose=odom))
+        self.ctx["base"] = list(st.pose[:3])
+
+    async def move(
+        self, tcp: list[float], *, speed: float = 0.25, until_contact: bool = False
+    ) -> api.MoveResult:
+        return await self.rpc(api.MOVE_L, api.MoveL(pose=tcp, speed=speed, until_contact=until_contact))  # fmt: skip
+
+    async def move_over(self, arena_pose: list[float] | tuple[float, ...], dz: float, **kw: Any) -> tuple[api.MoveResult, list[float]]:  # fmt: skip
+        """Move the gripper plate onto the top of the brick at `arena_pose`, `dz` above it."""
+        tcp = frames.tcp_pose(self.arm(), list(arena_pose), H / 2 + dz)
+        return await self.move(tcp, **kw), tcp
+
+    def bin_tcp(self, bin_: int, z: float) -> list[float]:
+        """Over the bin (in reach), `z` above its floor, in the arm base frame."""
+        x, y, z0 = self.cfg.storage_bins[bin_ // BINS_PER_COMPARTMENT]
+        return [x, y, z0 + z, *frames.rotvec_down(0.0)]
 
     def slots(self) -> dict[str, dict[str, Any]]:
-        return {s["slot"]: s for s in self.ctx["plan"]["slots"]}
+        return self.ctx["plan"]["slots"]
 
-    def build_order(self) -> list[str]:
-        return [s for stand in self.ctx["plan"]["stands"] for s in stand["slots"]]
+    def slot_pose(self, slot: str) -> list[float]:
+        return frames.in_frame(self.marker_pose(), self.slots()[slot]["rel"])
+
+    def marker_pose(self) -> list[float]:
+        m = self.ctx["marker"]
+        return list(m) if m else [self.cfg.marker[0], self.cfg.marker[1], 0.0, self.cfg.marker[2]]
 
     def brick_at(self, slot: str, *statuses: str) -> Any:
         for b in self.bricks.values():
@@ -182,10 +236,10 @@ class UgvMachine(MissionMachine):
         return [b for b in self.bricks.values() if b.status == Status.IN_STORAGE and b.bin == bin_]
 
     def needed(self) -> list[str]:
-        """Slots of this segment with no brick stored, held or placed for them, in build order."""
+        """Slots of this segment with no brick stored, held or placed for them, in loading order."""
         taken = {b.slot for b in self.bricks.values()
                  if b.status in (Status.IN_STORAGE, Status.HELD, Status.PLACED)}  # fmt: skip
-        return [s for s in self.build_order() if s not in taken]
+        return [s for s in self.ctx["plan"]["loading"] if s not in taken]
 
     def target_held(self) -> bool:
         t = self.ctx["target"]
@@ -195,103 +249,120 @@ class UgvMachine(MissionMachine):
         self.ctx["looks"] += 1
         return "abort" if self.ctx["looks"] > self.cfg.max_looks else event
 
+    def mark_stored(self, brick_id: int, t: dict[str, Any], level: int) -> None:
+        self.update(brick_id, status=Status.IN_STORAGE, bin=t["bin"], level=level, slot=t["slot"],
+                    pose=tuple(self.bin_tcp(t["bin"], H * level + H / 2)[:3]) + (0.0,),
+                    pose_source="storage")  # fmt: skip
+
+    async def probe_bin(self, bin_: int) -> int:
+        """How many bricks the bin holds: lower the plate until the contact switch closes (no
+        sensor looks into the bins; the stack's height is where the plate meets it)."""
+        await self.rpc(api.MOVE_COMPARTMENT, api.MoveCompartment(compartment=bin_ // BINS_PER_COMPARTMENT,
+                                                                 bin=bin_ % BINS_PER_COMPARTMENT))  # fmt: skip
+        await self.move(self.bin_tcp(bin_, CLEAR))
+        r = await self.move(self.bin_tcp(bin_, 0.05), speed=0.05, until_contact=True)
+        floor = self.cfg.storage_bins[bin_ // BINS_PER_COMPARTMENT][2]
+        n = round((r.tcp_pose[2] - floor) / H) if r.contact else 0
+        await self.move(self.bin_tcp(bin_, CLEAR))
+        return n
+
     # ---- planning and locomotion ---------------------------------------------------------
     async def act_plan(self) -> str:
         segment = self.cfg.segments[self.ctx["seg"]]
-        plan = await self.rpc(api.PLAN, api.PlanRequest(segment=segment, blueprint=self.cfg.blueprint,
-                                                        wall=self.cfg.marker), api.BuildPlan)  # fmt: skip
-        self.ctx.update(
-            plan=msgspec.to_builtins(plan), stand=0, mode="collect", target=None, looks=0
-        )
+        reply = await self.rpc(api.PLAN, api.PlanRequest(blueprint="\n".join(self.cfg.blueprint),
+                                                         source="mission.blueprint"))  # fmt: skip
+        self.ctx.update(plan=segment_plan(reply, segment, self.cfg.stand_distance), stand=0,
+                        mode="collect", target=None, looks=0)  # fmt: skip
         return "planned"
 
     async def act_drive_to_pile(self) -> str:
-        await self.rpc(api.DRIVE_TO, api.DriveTo(pose=self.cfg.pile_stand), api.BaseState)
+        await self.drive(self.cfg.pile_stand)
         return "arrived"
 
     async def act_drive_to_stand(self) -> str:
         self.ctx["mode"] = "build"
         stand = self.ctx["plan"]["stands"][self.ctx["stand"]]
-        await self.rpc(api.DRIVE_TO, api.DriveTo(pose=stand["pose"]), api.BaseState)
+        m = self.marker_pose()
+        await self.drive(frames.compose2([m[0], m[1], m[3]], stand["rel"]))
         return "arrived"
 
     async def act_drive_to_start(self) -> str:
         self.ctx["mode"] = "finish"
-        await self.rpc(api.DRIVE_TO, api.DriveTo(pose=self.cfg.start), api.BaseState)
+        await self.drive(self.cfg.start)
         return "arrived"
 
     # ---- perception ----------------------------------------------------------------------
     async def act_detect_pile(self) -> str:
-        known = [
-            list(b.pose) for b in self.bricks.values() if b.status == Status.IN_PILE and b.pose
-        ]
-        seen = await self.rpc(
-            api.DETECT_PILE, api.DetectPile(pile=self.cfg.pile, known=known), api.PileBricks
-        )
-        self.ctx["rough"] = msgspec.to_builtins(seen.bricks)
-        return "detected" if seen.bricks else self.give_up_or("nothing")
+        p = self.ctx["pile"]
+        guess = [p[0], p[1], p[3]] if p else list(self.cfg.pile)
+        res = await self.rpc(api.DETECT_PILE, api.DetectPile(guess=guess))
+        if not res.found:
+            return self.give_up_or("nothing")
+        self.ctx["pile"] = list(res.pose)
+        return "detected"
 
     async def act_align_pile(self) -> str:
-        rough = [api.BrickPose(**b) for b in self.ctx.pop("rough", [])]
-        fine = await self.rpc(api.ALIGN_PILE, api.AlignPile(bricks=rough), api.PileBricks)
         by_key = {b.key: b for b in self.bricks.values()}
-        seen = []
-        for d in fine.bricks:
-            key = pile_key(d.pose)
-            seen.append(key)
-            b = by_key.get(key)
-            if b is None:
-                self.new_brick(key=key, type=d.type, colour=COLOUR.get(d.type, ""), status=Status.IN_PILE,
-                               pose=tuple(d.pose), pose_source="pile_alignment", confidence=d.confidence)  # fmt: skip
-            elif b.status == Status.IN_PILE:
-                self.update(
-                    b.id, pose=tuple(d.pose), confidence=d.confidence, pose_source="pile_alignment"
-                )
-        self.ctx["seen"] = seen
         v = self.ctx["verify"]
+        ask = [n for n in self.layout if n["id"] not in by_key or by_key[n["id"]].status == Status.IN_PILE
+               or (v is not None and v["where"] == "pile" and by_key[n["id"]].id == v["brick"])]  # fmt: skip
+        res = await self.rpc(api.ALIGN, api.Align(target="pile", pose=self.ctx["pile"], bricks=[
+            api.BrickGuessMsg(id=n["id"], type=n["type"], pose=n["rel"]) for n in ask]))  # fmt: skip
+        if not res.found:
+            return self.give_up_or("nothing")
+        self.ctx["pile"] = list(res.pose)
+        seen = []
+        for d in res.bricks:
+            if d.confidence < self.cfg.present:
+                continue
+            seen.append(d.id)
+            b = by_key.get(d.id)
+            if b is None:
+                self.new_brick(key=d.id, type=d.type, colour=COLOUR.get(d.type, ""), status=Status.IN_PILE,
+                               pose=tuple(d.world), pose_source="pile_alignment", confidence=d.confidence)  # fmt: skip
+            elif b.status == Status.IN_PILE:
+                self.update(b.id, pose=tuple(d.world), confidence=d.confidence, pose_source="pile_alignment")  # fmt: skip
+        self.ctx["seen"] = seen
         if v is not None and v["where"] == "pile":  # a brick a restart left unaccounted for
-            self.update(
-                v["brick"],
-                status=Status.IN_PILE if self.bricks[v["brick"]].key in seen else Status.DROPPED,
-            )
+            b = self.bricks[v["brick"]]
+            self.update(b.id, status=Status.IN_PILE if b.key in seen else Status.DROPPED)
             self.ctx["verify"] = None
         return "aligned"
 
     async def act_detect_marker(self) -> str:
-        m = await self.rpc(
-            api.DETECT_MARKER, api.DetectMarker(guess=self.cfg.marker), api.MarkerPose
-        )
+        m = await self.rpc(api.DETECT_MARKER, api.DetectMarker())
         if not m.found:
             return self.give_up_or("no_marker")
-        self.ctx.update(marker=m.pose, looks=0)
+        self.ctx.update(marker=list(m.pose), line_dir=list(m.line_dir), looks=0)
         return "marker"
 
-    async def _look_at_wall(self, slots: list[str]) -> api.WallView:
-        return await self.rpc(
-            api.ALIGN_WALL, api.AlignWall(marker=self.ctx["marker"], slots=slots), api.WallView
-        )
+    async def look_at_wall(self, slots: list[str]) -> set[str] | None:
+        """Align the wall model (the marker and the bricks of `slots`); the slots seen holding
+        their brick, or None if the wall was not found. Corrects the marker pose."""
+        guesses = [api.BrickGuessMsg(id=s, type=self.slots()[s]["type"], pose=self.slots()[s]["rel"])
+                   for s in slots]  # fmt: skip
+        res = await self.rpc(api.ALIGN, api.Align(target="wall", pose=self.marker_pose(), bricks=guesses,
+                                                  line_dir=self.ctx.get("line_dir") or []))  # fmt: skip
+        if not res.found:
+            return None
+        self.ctx["marker"] = list(res.pose)
+        return {b.id for b in res.bricks if b.confidence >= self.cfg.present}
 
     async def act_align_wall(self) -> str:
         stand = self.ctx["plan"]["stands"][self.ctx["stand"]]
         v = self.ctx["verify"]
-        slots = list(stand["slots"]) + ([v["slot"]] if v and v["where"] == "wall" else [])
-        view = await self._look_at_wall(slots)
-        if not view.found:
+        on_wall = [s for s in stand["slots"] if self.brick_at(s, Status.PLACED) is not None]
+        slots = on_wall + (
+            [v["slot"]] if v and v["where"] == "wall" and v["slot"] not in on_wall else []
+        )
+        seen = await self.look_at_wall(slots)
+        if seen is None:
             return self.give_up_or("lost")
         if v is not None and v["where"] == "wall":
             b = self.bricks[v["brick"]]
-            if (
-                view.occupied.get(v["slot"]) == b.type
-                and self.brick_at(v["slot"], Status.PLACED) is None
-            ):
-                self.update(
-                    b.id,
-                    status=Status.PLACED,
-                    slot=v["slot"],
-                    pose_source="wall_alignment",
-                    bin=None,
-                    level=None,
-                )
+            if v["slot"] in seen and self.brick_at(v["slot"], Status.PLACED) is None:
+                self.update(b.id, status=Status.PLACED, slot=v["slot"], pose_source="wall_alignment",
+                            pose=tuple(self.slot_pose(v["slot"])), bin=None, level=None)  # fmt: skip
             else:
                 self.update(b.id, status=Status.DROPPED, bin=None, level=None)
             self.ctx["verify"] = None
@@ -317,72 +388,70 @@ class UgvMachine(MissionMachine):
             return self.give_up_or("reperceive")
         # the next most confident brick; a brick that failed goes behind those that did not
         b = min(candidates, key=lambda b: (b.attempts, -b.confidence, b.id))
-        # the slot built LAST goes in first: each bin is a stack
-        slot = [s for s in needed if self.slots()[s]["type"] == b.type][-1]
-        bin_ = self.slots()[slot]["bin"]
-        self.ctx.update(target={"brick": b.id, "slot": slot, "bin": bin_}, looks=0)
+        # the storage plan's loading order: each bin is a stack, the brick built last goes first
+        slot = next(s for s in needed if self.slots()[s]["type"] == b.type)
+        self.ctx.update(target={"brick": b.id, "slot": slot, "bin": self.slots()[slot]["bin"]}, looks=0)  # fmt: skip
         return "target"
 
     async def act_approach(self) -> str:
         b = self.bricks[self.ctx["target"]["brick"]]
-        await self.rpc(api.MOVE_L, api.MoveL(pose=_up(b.pose, 0.4)), api.ArmResult)
+        p = self.ctx["pile"] or [*self.cfg.pile[:2], 0.0, self.cfg.pile[2]]
+        # stand beside the brick on the pile's nearer long side, facing it
+        rel = frames.relative_to(p, list(b.pose))
+        side = 1.0 if rel[1] >= 0 else -1.0
+        stand = frames.compose2([p[0], p[1], p[3]], [rel[0], rel[1] + side * self.cfg.pick_distance,
+                                                      -side * math.pi / 2])  # fmt: skip
+        here = frames.compose2(self.cfg.odom_origin, self.ctx["base"])
+        if frames.dist2(here, stand) > 0.03 or abs(frames.wrap(here[2] - stand[2])) > 0.03:
+            await self.drive(stand)
+        await self.move_over(b.pose, ABOVE)
         return "above"
 
     async def act_descend(self) -> str:
         b = self.bricks[self.ctx["target"]["brick"]]
-        r = await self.rpc(
-            api.MOVE_L,
-            api.MoveL(pose=_up(b.pose, 0.1), speed=0.05, until_contact=True),
-            api.ArmResult,
-        )
+        r, _ = await self.move_over(b.pose, -0.03, speed=0.05, until_contact=True)
         return "contact" if r.contact else "no_contact"
 
     async def act_grip(self) -> str:
-        await self.rpc(api.GRIP, api.Grip(on=True), api.GripperState)
+        await self.rpc(api.GRIP, api.Grip(require_contact=False))
         return "gripped"
 
     async def act_check_contact(self) -> str:
-        g = await self.rpc(api.GRIPPER_STATE, api.Empty(), api.GripperState)
-        if not g.contact:
+        if not await self.contact_closed():
             return "not_held"
         self.mark_target_held()
         return "held"
 
     async def act_lift(self) -> str:
         b = self.bricks[self.ctx["target"]["brick"]]
-        await self.rpc(
-            api.MOVE_L, api.MoveL(pose=[b.pose[0], b.pose[1], 1.0, b.pose[3]]), api.ArmResult
-        )
+        await self.move_over(b.pose, ABOVE)
         return "lifted"
 
     async def act_move_compartment(self) -> str:
         bin_ = self.ctx["target"]["bin"]
-        await self.rpc(
-            api.MOVE_COMPARTMENT,
-            api.MoveCompartment(compartment=bin_ // 5, bin=bin_ % 5),
-            api.StorageState,
-        )
+        await self.rpc(api.MOVE_COMPARTMENT, api.MoveCompartment(compartment=bin_ // BINS_PER_COMPARTMENT,
+                                                                 bin=bin_ % BINS_PER_COMPARTMENT))  # fmt: skip
+        await self.move(self.bin_tcp(bin_, CLEAR))
         return "moved"
 
     async def act_store(self) -> str:
         bin_ = self.ctx["target"]["bin"]
-        pose = bin_pose(bin_, len(self.in_bin(bin_)))
-        await self.rpc(api.MOVE_L, api.MoveL(pose=pose, frame="storage"), api.ArmResult)
+        # the held brick's top when it rests on the stack
+        await self.move(self.bin_tcp(bin_, H * (len(self.in_bin(bin_)) + 1)), speed=0.1)
         return "over_bin"
 
     async def act_release_in_bin(self) -> str:
         t = self.ctx["target"]
-        level = len(self.in_bin(t["bin"]))
-        await self.rpc(api.GRIP, api.Grip(on=False), api.GripperState)
-        self.update(t["brick"], status=Status.IN_STORAGE, bin=t["bin"], level=level, slot=t["slot"],
-                    pose=tuple(bin_pose(t["bin"], level)), pose_source="storage")  # fmt: skip
+        await self.rpc(api.RELEASE, api.Release())
+        self.mark_stored(t["brick"], t, len(self.in_bin(t["bin"])))
         self.ctx["target"] = None
+        await self.move(self.bin_tcp(t["bin"], CLEAR))
         return "stored"
 
     async def act_retry_pick(self) -> str:
         b = self.bricks[self.ctx["target"]["brick"]]
-        await self.rpc(api.GRIP, api.Grip(on=False), api.GripperState)
-        await self.rpc(api.MOVE_L, api.MoveL(pose=_up(b.pose, 0.4)), api.ArmResult)
+        await self.rpc(api.RELEASE, api.Release())
+        await self.move_over(b.pose, ABOVE)
         b = self.update(b.id, attempts=b.attempts + 1, status=Status.IN_PILE)
         self.count("failed_picks")
         self.ctx["target"] = None
@@ -425,58 +494,47 @@ class UgvMachine(MissionMachine):
 
     async def act_take_from_bin(self) -> str:
         b = self.bricks[self.ctx["target"]["brick"]]
-        pose = bin_pose(b.bin, b.level)
-        r = await self.rpc(
-            api.MOVE_L, api.MoveL(pose=pose, frame="storage", until_contact=True), api.ArmResult
-        )
+        r = await self.move(self.bin_tcp(b.bin, H * (b.level + 1) - 0.03), speed=0.05, until_contact=True)  # fmt: skip
         return "contact" if r.contact else "no_contact"
 
     async def act_grip_stored(self) -> str:
         return await self.act_grip()
 
     async def act_check_stored(self) -> str:
-        g = await self.rpc(api.GRIPPER_STATE, api.Empty(), api.GripperState)
-        if not g.contact:
-            await self.rpc(api.GRIP, api.Grip(on=False), api.GripperState)
+        if not await self.contact_closed():
+            await self.rpc(api.RELEASE, api.Release())
             return "not_held"
-        self.update(
-            self.ctx["target"]["brick"],
-            status=Status.HELD,
-            pose_source="gripper",
-            bin=None,
-            level=None,
-        )
+        self.update(self.ctx["target"]["brick"], status=Status.HELD, pose_source="gripper", bin=None, level=None)  # fmt: skip
+        await self.move(self.bin_tcp(self.ctx["target"]["bin"], CLEAR))
         return "held"
 
     async def act_place(self) -> str:
-        slot = self.slots()[self.ctx["target"]["slot"]]
-        r = await self.rpc(api.MOVE_L, api.MoveL(pose=slot["pose"], speed=0.1), api.ArmResult)
-        return "at_slot" if r.reached else "blocked"
+        slot = self.ctx["target"]["slot"]
+        await self.move_over(self.slot_pose(slot), ABOVE)
+        r, tcp = await self.move_over(self.slot_pose(slot), 0.0, speed=0.1)
+        return "at_slot" if reached(r, tcp) else "blocked"
 
     async def act_reperceive_wall(self) -> str:
         self.count("failed_places")
-        slot = self.slots()[self.ctx["target"]["slot"]]
-        await self.rpc(api.MOVE_L, api.MoveL(pose=_up(slot["pose"], 0.4)), api.ArmResult)
-        m = await self.rpc(
-            api.DETECT_MARKER, api.DetectMarker(guess=self.cfg.marker), api.MarkerPose
-        )
-        if m.found:
-            self.ctx["marker"] = m.pose
+        slot = self.ctx["target"]["slot"]
+        await self.move_over(self.slot_pose(slot), ABOVE)
+        stand = self.ctx["plan"]["stands"][self.ctx["stand"]]
+        await self.look_at_wall([s for s in stand["slots"] if self.brick_at(s, Status.PLACED)])
         return "realigned"
 
     async def act_release(self) -> str:
-        await self.rpc(api.GRIP, api.Grip(on=False), api.GripperState)
+        await self.rpc(api.RELEASE, api.Release())
         return "released"
 
     async def act_verify_place(self) -> str:
         t = self.ctx["target"]
-        view = await self._look_at_wall([t["slot"]])
-        if not view.found:
+        await self.move_over(self.slot_pose(t["slot"]), ABOVE)
+        seen = await self.look_at_wall([t["slot"]])
+        if seen is None:
             return self.give_up_or("look_again")
-        b = self.bricks[t["brick"]]
-        if view.occupied.get(t["slot"]) != b.type:
+        if t["slot"] not in seen:
             return "missing"
-        self.update(b.id, status=Status.PLACED, slot=t["slot"], pose=tuple(self.slots()[t["slot"]]["pose"]),
+        self.update(t["brick"], status=Status.PLACED, slot=t["slot"], pose=tuple(self.slot_pose(t["slot"])),
                     pose_source="wall_plan")  # fmt: skip
         self.ctx["target"] = None
         self.count("placed")
@@ -490,13 +548,14 @@ class UgvMachine(MissionMachine):
 
     # ---- faults and recovery -------------------------------------------------------------
     async def act_protective_stop(self) -> str:
-        await self.rpc(api.BASE_STOP, api.Empty(), api.BaseState)
-        await self.rpc(api.ARM_UNLOCK, api.Empty(), api.ArmResult)
+        await self.rpc(api.BASE_STOP, api.BaseEmpty())
+        await self.rpc(api.ARM_RECOVER, api.Recover())
         return "cleared"
 
     async def act_check_gripper(self) -> str:
-        g = await self.rpc(api.GRIPPER_STATE, api.Empty(), api.GripperState)
-        self.ctx["contact"] = g.contact
+        st = await self.rpc(api.BASE_STATE, api.BaseEmpty())  # a reset may have moved the robot
+        self.ctx["base"] = list(st.pose[:3])
+        self.ctx["contact"] = await self.contact_closed()
         return "checked"
 
     async def act_locate(self) -> str:
@@ -507,17 +566,14 @@ class UgvMachine(MissionMachine):
             if self.ctx["contact"]:
                 self.update(b.id, status=Status.HELD, pose_source="gripper", bin=None, level=None)
             elif mode == "collect":
-                view = await self.rpc(api.INSPECT_BIN, api.InspectBin(bin=t["bin"]), api.BinView)
                 level = len(self.in_bin(t["bin"]))
-                if view.count > level:  # the release went through before the kill
-                    self.update(b.id, status=Status.IN_STORAGE, bin=t["bin"], level=level, slot=t["slot"],
-                                pose=tuple(bin_pose(t["bin"], level)), pose_source="storage")  # fmt: skip
+                if await self.probe_bin(t["bin"]) > level:  # the release went through
+                    self.mark_stored(b.id, t, level)
                 else:  # in the pile or gone: the next pile perception tells
                     self.ctx["verify"] = {"brick": b.id, "where": "pile"}
                 self.ctx["target"] = None
             elif b.status == Status.IN_STORAGE:
-                view = await self.rpc(api.INSPECT_BIN, api.InspectBin(bin=b.bin), api.BinView)
-                if view.count < len(self.in_bin(b.bin)):
+                if await self.probe_bin(b.bin) < len(self.in_bin(b.bin)):
                     self.update(b.id, status=Status.DROPPED, bin=None, level=None)
                 self.ctx["target"] = None
             else:  # held when last committed: on the wall or gone; the next wall view tells

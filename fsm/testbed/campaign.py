@@ -60,6 +60,15 @@ def last_state(store: Path) -> str:
     return row[0] if row else "idle"
 
 
+def toml_value(v: Any) -> str:
+    """A TOML value (inline tables for dicts); JSON spells strings, numbers and bools alike."""
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return json.dumps(v)
+
+
 def machine_config(robot: str, endpoint: str, store: Path, mission: dict[str, Any]) -> str:
     use = "fsm.service:UgvMission" if robot == "ugv" else "fsm.service:UavMission"
     lines = [
@@ -69,7 +78,7 @@ def machine_config(robot: str, endpoint: str, store: Path, mission: dict[str, An
         "[services.mission.mission]",
     ]
     for k, v in mission.items():
-        lines.append(f"{k} = {json.dumps(v)}")
+        lines.append(f"{k} = {toml_value(v)}")
     return "\n".join(lines) + "\n"
 
 
@@ -84,7 +93,11 @@ async def campaign(robot: str, kills: int, seed: int, work: Path, *, rates: dict
     work.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/{HOST}:{free_port(HOST, rng)}"
     machine_cls, mission_cls = MACHINES[robot]
-    mission = mission or {}
+    mission = dict(mission or {})
+    if robot == "ugv" and "pile_rows" not in mission:  # the pile holds spares for bricks lost
+        from fsm.testbed.ugv_world import PILE_STOCK, stock_rows
+
+        mission["pile_rows"] = msgspec.to_builtins(stock_rows(PILE_STOCK))
     states = [s for s in leaf_names(machine_cls.GROUPS) if s not in NEVER_KILLED]
     hits: dict[str, int] = {}
     tries: dict[str, int] = {}
@@ -118,13 +131,11 @@ async def campaign(robot: str, kills: int, seed: int, work: Path, *, rates: dict
                                 time_scale=time_scale, mission=full_mission), Ok)  # fmt: skip
                 lives = 0
                 while True:
-                    mode = (
-                        "none"
-                        if n_kills >= kills
-                        else rng.choice(["state", "state", "rpc", "timer"])
-                    )
                     # states a few kill lives in a row never reached count as unreachable now
                     todo = [s for s in states if s not in hits and tries.get(s, 0) < 3]
+                    # while some state had no kill yet, most lives die on entering one of them
+                    modes = ["state"] * (7 if todo else 2) + ["rpc", "timer"] * (3 if todo else 1)
+                    mode = "none" if n_kills >= kills else rng.choice(modes)
                     if mode == "state" and not todo:  # every state had its kill: kill mid-action
                         mode = "rpc"
                     penv = dict(env)
@@ -172,6 +183,9 @@ async def campaign(robot: str, kills: int, seed: int, work: Path, *, rates: dict
                         problems.append(f"mission {idx}: exit {proc.returncode}: "
                                         f"{err.decode(errors='replace').strip().splitlines()[-1:]}")  # fmt: skip
                     break
+                if not store.exists():  # the machine never got as far as its store
+                    problems.append(f"mission {idx}: no store written")
+                    continue
                 result = audit(json.loads(truth.read_text()), read_info(store, robot).bricks)
                 for k in totals:
                     totals[k] += result[k]

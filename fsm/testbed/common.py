@@ -1,4 +1,4 @@
-"""What both simulated worlds share: seeded fault rolls, the truth file, brick keys."""
+"""What both simulated worlds share: seeded fault rolls and the truth file."""
 
 from __future__ import annotations
 
@@ -12,15 +12,8 @@ from runtime import BrickworkError
 
 
 class ProtectiveStop(BrickworkError):
-    """The arm stopped itself (a collision); every motion is refused until it is unlocked."""
-
-
-class Geofence(BrickworkError):
-    """The safety layer refused a flight target outside the geofence."""
-
-
-class LostTrack(BrickworkError):
-    """The tracked brick left the camera's view during the approach."""
+    """The arm stopped itself (a collision); every motion is refused until it is recovered.
+    Named as drivers.ur.errors.ProtectiveStop: the machine reacts to the class name."""
 
 
 class Unreachable(BrickworkError):
@@ -49,11 +42,3 @@ def write_truth(path: Path | None, data: dict[str, Any]) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, sort_keys=True))
     os.replace(tmp, path)
-
-
-def dist2(a: list[float] | tuple[float, ...], b: list[float] | tuple[float, ...]) -> float:
-    return ((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2) ** 0.5
-
-
-def dist3(a: list[float] | tuple[float, ...], b: list[float] | tuple[float, ...]) -> float:
-    return ((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2) ** 0.5

@@ -5,20 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from fsm import interfaces as api
 from fsm.link import DirectLink
 from fsm.machine import MachineFailed
 from fsm.store import MissionStore
 from fsm.testbed.audit import audit
 from fsm.testbed.uav_world import UavWorld
-from fsm.testbed.ugv_world import UgvWorld
+from fsm.testbed.ugv_world import UgvWorld, stock_rows
 from fsm.uav import UavMachine, UavMissionConfig
 from fsm.ugv import UgvMachine, UgvMissionConfig
 
 # The whole table in a tenth of the time; one failed pick skips a brick, so that a short
 # mission reaches skip_brick (with more attempts the other bricks are tried first).
-UGV_CFG = UgvMissionConfig(segments=["orange"], max_attempts=1)
 UGV_STOCK = {"O": 24, "R": 4, "G": 2, "B": 2}
+UGV_CFG = UgvMissionConfig(segments=["orange"], max_attempts=1, pile_rows=stock_rows(UGV_STOCK))
 UAV_CFG = UavMissionConfig(bricks=3)
 UGV_RATES = {
     "unusable": 0.1,
@@ -56,7 +55,7 @@ class KillingLink(DirectLink):
 
 def make_world(robot: str, seed: int, rates: dict[str, float] | None = None) -> Any:
     if robot == "ugv":
-        return UgvWorld(seed, rates=rates, config=UGV_CFG, stock=UGV_STOCK)
+        return UgvWorld(seed, rates=rates, config=UGV_CFG)
     return UavWorld(seed, rates=rates, config=UAV_CFG, drain=4.0)  # a battery swap per mission
 
 
@@ -64,8 +63,7 @@ async def run_life(robot: str, world: Any, db: Path, *, kill_at: str | set[str] 
                    visited: list[str] | None = None) -> tuple[str, Any]:  # fmt: skip
     """One life of a machine process: returns ("killed" or its final state, the machine)."""
     store = MissionStore.open(db, robot, durable=False)
-    topics = {api.TRACKS: world.tracks} if robot == "uav" else {}
-    link = KillingLink(world.handlers(), topics, kill_after=kill_after)
+    link = KillingLink(world.handlers(), world.topics(), kill_after=kill_after)
 
     died: list[str] = []
 

@@ -1,4 +1,4 @@
-"""Serve a simulated world on the machines' interfaces over Zenoh, plus control RPCs.
+"""Serve a simulated world on the real services' keys and types over Zenoh, plus control RPCs.
 
     python -m fsm.testbed.serve --robot ugv --listen tcp/127.0.0.60:27001 --truth truth.json
 
@@ -111,13 +111,17 @@ class Testbed:
 
         return handle
 
-    async def publish_topics(self) -> None:
-        """The tracker topic at 50 Hz, from whichever world is current."""
-        from fsm.interfaces import TRACKS, BrickTracks
+    async def publish_topics(self, period: float = 0.02) -> None:
+        """The state topics the real services publish, from whichever world is current."""
+        from fsm import interfaces as api
 
-        pub = self.node.publisher(self.node.key(TRACKS), BrickTracks)
-        async for _ in self.node.clock.every(0.02):
-            pub.put(self.world.tracks())
+        types = api.UGV_TOPICS if self.robot == "ugv" else api.UAV_TOPICS
+        pubs = {
+            key: self.node.publisher(self.node.key(key), types[key]) for key in self.world.topics()
+        }
+        async for _ in self.node.clock.every(period):
+            for key, make in self.world.topics().items():
+                pubs[key].put(make())
 
     async def new_world(self, req: NewWorld) -> Ok:
         self.world = make_world(self.robot, req)
@@ -152,7 +156,7 @@ async def serve(robot: str, listen: str, first: NewWorld) -> None:
     async with Node.open(cfg, name="testbed") as node:
         bed = Testbed(node, robot, first)
         bed.serve()
-        pub_task = node.spawn(bed.publish_topics(), name="topics") if robot == "uav" else None
+        pub_task = node.spawn(bed.publish_topics(), name="topics")
         parent = os.getppid()
 
         async def orphaned() -> None:  # the campaign died without stopping us: stop too
@@ -163,8 +167,7 @@ async def serve(robot: str, listen: str, first: NewWorld) -> None:
         node.spawn(orphaned(), name="parent watch")
         print("ready", flush=True)
         await stop.wait()
-        if pub_task is not None:
-            pub_task.cancel()
+        pub_task.cancel()
 
 
 def main() -> None:

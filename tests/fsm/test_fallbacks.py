@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from fsm.store import MissionStore
-from fsm.testbed.inproc import UAV_CFG, UGV_CFG, UGV_STOCK, aio, check, run_life
+from fsm.testbed.inproc import UAV_CFG, UGV_CFG, aio, check, run_life
 from fsm.testbed.uav_world import UavWorld
 from fsm.testbed.ugv_world import UgvWorld
 
@@ -17,7 +17,7 @@ pytestmark = pytest.mark.timeout(60)
 UGV_FAULTS = [  # fault, rate, the (source state, event) it must lead to
     ("pick", 0.5, ("manipulation.check_contact", "not_held")),
     ("unusable", 0.3, ("fallback.retry_pick", "give_up")),
-    ("pstop", 0.1, ("manipulation.approach", "protective_stop")),
+    ("pstop", 0.1, ("fallback.protective_stop", "cleared")),
     ("block", 0.4, ("manipulation.place", "blocked")),
     ("slip", 0.3, ("manipulation.verify_place", "missing")),
     ("marker", 0.5, ("perception.detect_marker", "no_marker")),
@@ -58,9 +58,9 @@ async def _mission(robot: str, world, tmp_path: Path, name: str) -> set[tuple[st
 async def test_ugv_fallback_is_taken_when_its_fault_is_injected(
     fault, rate, edge, tmp_path: Path
 ) -> None:
-    faulty = UgvWorld(4, rates={fault: rate}, config=UGV_CFG, stock=UGV_STOCK)
+    faulty = UgvWorld(4, rates={fault: rate}, config=UGV_CFG)
     assert edge in await _mission("ugv", faulty, tmp_path, "faulty")
-    clean = UgvWorld(4, rates={}, config=UGV_CFG, stock=UGV_STOCK)
+    clean = UgvWorld(4, rates={}, config=UGV_CFG)
     assert edge not in await _mission("ugv", clean, tmp_path, "clean")
 
 
@@ -104,7 +104,7 @@ async def test_a_full_disk_stops_the_machine_with_a_clear_error_and_the_last_sta
 
     db = tmp_path / "full.db"
     store = MissionStore.open(db, "ugv")
-    world = UgvWorld(4, rates={}, config=UGV_CFG, stock=UGV_STOCK)
+    world = UgvWorld(4, rates={}, config=UGV_CFG)
     entered: list[str] = []
 
     def fill_up(state: str) -> None:
@@ -113,7 +113,7 @@ async def test_a_full_disk_stops_the_machine_with_a_clear_error_and_the_last_sta
             pages = store._db.execute("PRAGMA page_count").fetchone()[0]
             store._db.execute(f"PRAGMA max_page_count = {pages}")
 
-    m = UgvMachine(store, DirectLink(world.handlers()), UGV_CFG, on_enter=fill_up)
+    m = UgvMachine(store, DirectLink(world.handlers(), world.topics()), UGV_CFG, on_enter=fill_up)
     with pytest.raises(StoreError, match="disk full while committing state"):
         await m.run()
     last = store.load()

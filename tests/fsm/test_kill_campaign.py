@@ -41,7 +41,9 @@ def test_fifty_kills_per_machine_lose_no_brick(tmp_path: Path) -> None:
         # test_machines kills in every state deterministically.
         missed = r["states_never_killed"]
         assert len(missed) <= 4, missed
-        assert all(s.startswith("fallback.") or s.endswith("swap_battery") for s in missed), missed
+        # (and the recovery states that only a kill leaving a brick unaccounted for reaches)
+        conditional = ("fallback.", "recover.check_wall", "recover.check_pile")
+        assert all(s.startswith(conditional) or s.endswith("swap_battery") for s in missed), missed
         print(
             r["robot"],
             "never killed in:",

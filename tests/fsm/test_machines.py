@@ -14,7 +14,7 @@ from fsm.ugv import UgvMachine
 
 pytestmark = pytest.mark.timeout(60)
 RATES = {"ugv": UGV_RATES, "uav": UAV_RATES}
-SEED = {"ugv": 2, "uav": 0}  # missions whose faults take every state of the table
+SEED = {"ugv": 4, "uav": 2}  # missions whose faults take every state of the table
 UGV_STATES = [s for s in leaf_names(UgvMachine.GROUPS) if s not in ("idle", "failed")]
 UAV_STATES = [s for s in leaf_names(UavMachine.GROUPS) if s not in ("idle", "failed")]
 

@@ -16,6 +16,7 @@ from fsm.store import MissionStore
 from fsm.testbed.audit import audit
 from fsm.testbed.campaign import free_port
 from fsm.testbed.serve import NewWorld, Testbed
+from fsm.testbed.ugv_world import PILE_STOCK, stock_rows
 from fsm.uav import UavMachine, UavMissionConfig
 from fsm.ugv import UgvMachine, UgvMissionConfig
 from runtime import Node
@@ -28,7 +29,7 @@ HOST = "127.0.0.61"
 @pytest.mark.parametrize("robot", ["ugv", "uav"])
 def test_a_mission_over_zenoh_publishes_each_transition(robot: str, tmp_path: Path) -> None:
     machine_cls, cfg = (
-        (UgvMachine, UgvMissionConfig(segments=["orange"]))
+        (UgvMachine, UgvMissionConfig(segments=["orange"], pile_rows=stock_rows(PILE_STOCK)))
         if robot == "ugv"
         else (UavMachine, UavMissionConfig(bricks=2))
     )
@@ -39,7 +40,7 @@ def test_a_mission_over_zenoh_publishes_each_transition(robot: str, tmp_path: Pa
             first = NewWorld(seed=1, truth="", mission=msgspec.json.encode(cfg).decode())
             bed = Testbed(a, robot, first)
             bed.serve()
-            topics = a.spawn(bed.publish_topics()) if robot == "uav" else None
+            topics = a.spawn(bed.publish_topics())
             sub = a.subscribe(a.key(FSM_STATE), MachineState, maxsize=100000)
             async with Node.open(
                 loopback_config(listen=[], connect=[ep], robot=robot), name="m"
@@ -60,7 +61,6 @@ def test_a_mission_over_zenoh_publishes_each_transition(robot: str, tmp_path: Pa
                     (t.seq, t.dest, t.event) for t in log
                 ]
                 assert got[-1].state == "done" and got[0].robot == robot
-            if topics is not None:
-                topics.cancel()
+            topics.cancel()
 
     asyncio.run(go())

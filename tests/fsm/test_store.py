@@ -202,3 +202,62 @@ def test_a_full_disk_gives_a_clear_error_and_keeps_the_file(tmp_path: Path) -> N
     s = MissionStore.open(db, "ugv")
     assert s.load().state == "b" and len(s.bricks()) == 3
     s.close()
+
+
+def _killed_writer(db: Path, sql: str) -> None:
+    """A writer that commits `sql` in WAL mode and dies before any checkpoint (os._exit)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import os, sqlite3, sys\n"
+        "c = sqlite3.connect(sys.argv[1], isolation_level=None)\n"
+        "c.execute('PRAGMA journal_mode = WAL'); c.execute('PRAGMA wal_autocheckpoint = 0')\n"
+        "c.executescript(sys.argv[2])\n"
+        "os._exit(0)\n"
+    )
+    subprocess.run([sys.executable, "-c", code, str(db), sql], check=True, timeout=30)
+
+
+@pytest.mark.parametrize("keep_shm", [True, False])
+@pytest.mark.parametrize(
+    ("sql", "match"),
+    [
+        (f"PRAGMA user_version = {SCHEMA_VERSION + 1};", "newer than this brickwork"),
+        ("UPDATE meta SET value = 'uav' WHERE key = 'robot';", "belongs to robot 'uav'"),
+    ],
+)
+def test_a_bad_store_with_a_wal_from_a_killed_writer_is_left_byte_for_byte(
+    tmp_path: Path, sql: str, match: str, keep_shm: bool
+) -> None:
+    db = tmp_path / "ugv.db"
+    _fill(db)
+    _killed_writer(db, sql)
+    wal, shm = db.with_name(db.name + "-wal"), db.with_name(db.name + "-shm")
+    assert wal.stat().st_size > 0  # the commit is only in the WAL
+    if not keep_shm:
+        shm.unlink()  # without it a read-only connection cannot read the WAL: the replay path
+    files = [p for p in (db, wal, shm) if p.exists()]
+    before = {p: _sha(p) for p in files}
+    with pytest.raises(StoreError, match=match):
+        MissionStore.open(db, "ugv")
+    with pytest.raises(StoreError, match=match):
+        read_info(db, "ugv")
+    assert sorted(p for p in (db, wal, shm) if p.exists()) == sorted(files)
+    assert {p: _sha(p) for p in files} == before
+
+
+def test_a_good_store_with_a_wal_from_a_killed_writer_opens_with_its_last_commit(
+    tmp_path: Path,
+) -> None:
+    db = tmp_path / "ugv.db"
+    _fill(db)
+    _killed_writer(db, "INSERT INTO meta VALUES ('note', 'committed before the kill');")
+    db.with_name(db.name + "-shm").unlink()
+    s = MissionStore.open(db, "ugv")
+    try:
+        assert s._db.execute("SELECT value FROM meta WHERE key = 'note'").fetchone() == (
+            "committed before the kill",
+        )
+    finally:
+        s.close()
