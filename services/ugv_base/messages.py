@@ -1,6 +1,5 @@
-"""Messages of the base service. Schema names and the fields the state machine sends are
-the contract in `fsm/interfaces.py` (DriveTo.pose, BaseState.pose, bw.fsm.Empty); the extra
-fields here have defaults, so either side can decode the other's messages."""
+"""Messages of the base service: its RPC requests and its state topic. The state machine
+imports these types (fsm/interfaces.py); `Empty` keeps its historical schema name."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""Storage messages; schema names and the fields the state machine sends are the contract
-in `fsm/interfaces.py` (MoveCompartment.compartment/bin, StorageState.positions)."""
+"""Storage messages: its RPC requests and its state topic. The state machine imports these
+types (fsm/interfaces.py); `Empty` keeps its historical schema name."""
 
 from __future__ import annotations
 
