@@ -5,6 +5,7 @@ brickwork sim -c configs/sim/world.toml
 brickwork sim map --seed 3 --out arena.png      # top-down map of the arena
 brickwork sim render --view uav_pile --height 3 --out pile.png --depth pile_depth.png
 brickwork sim scan --target pile --out scan.png --npy scan.npy
+brickwork sim mission --time-limit 600         # the full mission -> out/sim/mission.json
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ def register(app: typer.Typer) -> None:
         invoke_without_command=True,
     )
     app.add_typer(sim, name="sim")
+    _mission(sim)
 
     @sim.callback()
     def world(
@@ -170,6 +172,35 @@ def register(app: typer.Typer) -> None:
         except OSError as e:
             raise _fail(str(e), 1) from None
         print(f"wrote {out}: {len(pts)} returns")
+
+
+MISSION_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "sim" / "mission_full.toml"
+
+
+def _mission(app: typer.Typer) -> None:
+    @app.command("mission")
+    def mission_cmd(
+        config: Annotated[
+            Path, typer.Option("--config", "-c", help="The mission stack's config.")
+        ] = MISSION_CONFIG,
+        out: Annotated[Path, typer.Option(help="Folder for mission.json, timelines, logs.")] = Path(
+            "out/sim"
+        ),
+        time_limit: Annotated[
+            float, typer.Option("--time-limit", help="Stop after this many sim seconds.")
+        ] = 600.0,
+        startup_timeout: Annotated[
+            float, typer.Option("--startup-timeout", help="Wall s to wait for the sim clock.")
+        ] = 120.0,
+    ) -> None:
+        """The full simulated mission: router + stack + both machines, until both are done."""
+        from services.sim.mission_run import run_mission
+
+        try:
+            code = run_mission(config, out, time_limit, startup_timeout)
+        except (BrickworkError, OSError) as e:
+            raise _fail(str(e), getattr(e, "exit_code", 1)) from None
+        raise typer.Exit(code)
 
 
 def _load_scene(arena: Path | None, seed: int):

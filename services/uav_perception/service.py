@@ -11,7 +11,7 @@ no detections and `skipped` set, counted, and logged at most every `log_every_s`
 from __future__ import annotations
 
 import asyncio
-from collections import Counter
+from collections import Counter, deque
 
 import msgspec
 import numpy as np
@@ -30,6 +30,8 @@ from services.uav_perception.messages import (
 from services.uav_perception.pipeline import BrickPipeline, PipelineParams, to_world
 from services.uav_perception.wall import localise_wall
 from services.uav_perception.wall_lines import DepthView
+
+POSE_HISTORY = 256  # body poses kept to find the one a frame was taken at (~12 s at 20 Hz)
 
 # Camera mounts on the body (FLU): down looks down (image up = forward), the side
 # cameras look left and right with the image's down along the body's down.
@@ -87,6 +89,30 @@ def camera_model(entry: CameraEntry) -> CameraModel | None:
     )
 
 
+def body_pose_at(history: list[tuple[float, np.ndarray]], t: float) -> np.ndarray | None:
+    """The body pose at time `t` from (stamp, T_world_body) in arrival order: a frame is
+    processed well after it was taken (render, transport, decode), and the UAV flies on
+    meanwhile; projecting it from the latest pose puts every brick under where the UAV is
+    now. Translation is interpolated between the poses around `t`, the rotation is the
+    nearer one's; outside the history the nearest end; a frame without a stamp (0) or no
+    history at all gets the latest pose."""
+    if not history:
+        return None
+    if t <= 0.0:
+        return history[-1][1]
+    stamps = np.array([h[0] for h in history])
+    k = int(np.searchsorted(stamps, t))
+    if k == 0:
+        return history[0][1]
+    if k >= len(history):
+        return history[-1][1]
+    (t0, T0), (t1, T1) = history[k - 1], history[k]
+    a = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
+    T = (T0 if a < 0.5 else T1).copy()
+    T[:3, 3] = (1.0 - a) * T0[:3, 3] + a * T1[:3, 3]
+    return T
+
+
 def transform_matrix(tf: FrameTransform) -> np.ndarray:
     q = tf.rotation
     x, y, z, w = q.x, q.y, q.z, q.w
@@ -121,7 +147,8 @@ class UavPerceptionService(Service):
         self.geofence = np.asarray(config.geofence, float) if config.geofence else None
         self.wall_pose = tuple(float(v) for v in config.wall_prior)
         self.depth: dict[str, np.ndarray] = {}
-        self.T_world_body: np.ndarray | None = None
+        self.T_world_body: np.ndarray | None = None  # the latest
+        self.poses: deque[tuple[float, np.ndarray]] = deque(maxlen=POSE_HISTORY)
         self.counts: Counter[str] = Counter()
         self._last_log = -1e9
 
@@ -162,6 +189,7 @@ class UavPerceptionService(Service):
     async def _follow_pose(self) -> None:
         async for tf in self.pose_sub:
             self.T_world_body = transform_matrix(tf)
+            self.poses.append((tf.timestamp.to_seconds(), self.T_world_body))
 
     async def _follow_depth(self, cam: str) -> None:
         async for msg in self.depth_subs[cam]:
@@ -174,16 +202,20 @@ class UavPerceptionService(Service):
 
     async def _camera_loop(self, cam: str) -> None:
         async for msg in self.image_subs[cam]:
+            T_wb = body_pose_at(list(self.poses), msg.timestamp.to_seconds())
             try:
-                out = await asyncio.to_thread(self.process, cam, msg)
+                out = await asyncio.to_thread(self.process, cam, msg, T_wb)
             except Exception as exc:  # noqa: BLE001 - a bad frame must not end the service
                 self.log.exception(f"{cam}: frame failed: {type(exc).__name__}: {exc}")
                 out = BrickDetections(timestamp=msg.timestamp, camera=cam, skipped="internal_error")
                 self._count(f"{cam}:internal_error")
             self.bricks_pub.put(out)
 
-    def process(self, cam: str, msg: CompressedImage | RawImage) -> BrickDetections:
-        """One camera frame to a detections message (runs off the event loop)."""
+    def process(
+        self, cam: str, msg: CompressedImage | RawImage, T_world_body: np.ndarray | None = None
+    ) -> BrickDetections:
+        """One camera frame to a detections message (runs off the event loop); `T_world_body`
+        is the body pose when the frame was taken (default: the latest)."""
         out = BrickDetections(timestamp=msg.timestamp, camera=cam, frame_id=msg.frame_id)
         rgb, why = decode_rgb(msg)
         if rgb is None:
@@ -191,7 +223,7 @@ class UavPerceptionService(Service):
             self._count(f"{cam}:{out.skipped}")
             return out
         model = self.models[cam]
-        T_wb = self.T_world_body
+        T_wb = self.T_world_body if T_world_body is None else T_world_body
         T_wc = None if T_wb is None or model is None else T_wb @ model.T_body_cam
         up_cam = None if T_wc is None else T_wc[:3, :3].T @ np.array([0.0, 0.0, 1.0])
         res = self.pipes[cam].process(rgb, self.depth.get(cam), up_cam)

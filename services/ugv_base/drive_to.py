@@ -2,7 +2,7 @@
 
 Each axis approaches with the speed from which it can still stop within the remaining
 distance (v = sqrt(2 a d), with 10 % margin on a so the braking never needs more than the
-limit), capped by the speed limit; the command may change by at most `accel * dt` per step.
+limit), capped by the speed limit and by what reaches the goal in one step; the command may change by at most `accel * dt` per step.
 The goal counts as reached only once inside the tolerance AND slow enough to stop in one step,
 so arriving never asks the wheels for more than the acceleration limit. Translation is computed in the world
 frame and rotated into the body frame, so the robot drives a straight line while it turns.
@@ -39,8 +39,10 @@ class DriveStep:
 BRAKE_MARGIN = 0.9
 
 
-def _approach(err: float, v_max: float, a_max: float) -> float:
-    return min(v_max, math.sqrt(2.0 * BRAKE_MARGIN * a_max * err))
+def _approach(err: float, v_max: float, a_max: float, dt: float) -> float:
+    # never more than covers the rest in one period: a coarse period would overshoot and
+    # circle the goal (binds only within 2 a dt^2 of it: 0.4 mm at 50 Hz)
+    return min(v_max, math.sqrt(2.0 * BRAKE_MARGIN * a_max * err), err / dt)
 
 
 def _slew(prev: np.ndarray, want: np.ndarray, limit: float) -> np.ndarray:
@@ -71,13 +73,13 @@ def step(
         return DriveStep(np.zeros(3), dist, yaw_err, True)
     v_world = np.zeros(2)
     if dist > 1e-9:
-        v_world = delta / dist * _approach(dist, limits.max_speed, limits.max_accel)
+        v_world = delta / dist * _approach(dist, limits.max_speed, limits.max_accel, dt)
     c, s = math.cos(pose[2]), math.sin(pose[2])
     v_body = np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]])
     w = 0.0
     if abs(yaw_err) > 1e-9:
         w = math.copysign(
-            _approach(abs(yaw_err), limits.max_yaw_rate, limits.max_yaw_accel), yaw_err
+            _approach(abs(yaw_err), limits.max_yaw_rate, limits.max_yaw_accel, dt), yaw_err
         )
     lin = _slew(prev[:2], v_body, limits.max_accel * dt)
     ang = float(

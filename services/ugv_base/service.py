@@ -27,6 +27,8 @@ from runtime import ConfigError, DeviceError, Node, Service
 from services.ugv_base import drive_to, swerve
 from services.ugv_base.messages import BaseState, DriveTo, Empty
 
+MAX_DT = 0.5  # s: the longest control step taken for one tick, however late it comes
+
 
 class BaseConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     port: str = "/dev/ttyUSB0"  # the Dynamixel bus of the steering servos
@@ -177,11 +179,17 @@ class BaseService(Service):
         dt = 1.0 / self.config.rate_hz
         last_state = -math.inf
         last_health = -math.inf
+        last_tick: float | None = None
         async for now in self.node.clock.every(dt):
+            # Control and odometry over the time that really passed: a loaded process (or a
+            # sim clock in coarse steps) ticks late, and a step computed for the nominal period
+            # would drive several periods' worth and overshoot. Capped, so a stall is no leap.
+            elapsed = dt if last_tick is None or now <= last_tick else min(now - last_tick, MAX_DT)
+            last_tick = now
             try:
                 if self.status == "fault":
                     await self._try_recover()
-                await self._tick(dt)
+                await self._tick(elapsed)
                 if now - last_health >= 0.2:
                     last_health = now
                     await self.steering.check_health()

@@ -148,3 +148,60 @@ def test_wall_from_a_side_camera_depth_through_the_service_glue() -> None:
     assert msg.found, msg.reasons
     assert np.hypot(msg.x - centre[0], msg.y - centre[1]) < 0.1
     assert {s.model_index for s in msg.segments} >= {1}
+
+
+def test_a_late_frame_is_projected_from_the_pose_it_was_taken_at(synth) -> None:
+    # The UAV flies on while a frame is rendered, sent and decoded: in the simulated mission
+    # at 5x the frame arrives seconds of sim time late. Projected from the latest pose, the
+    # brick would land under where the UAV is now (here 5 m further on), not where it lies.
+    cfg = UavPerceptionConfig(cameras=[CameraEntry(name="camera_down")], image_schema="raw",
+                              use_marker=False, wall_hz=0.5)  # fmt: skip
+    T_then = np.eye(4)
+    T_then[:3, 3] = (1.0, 2.0, 3.0)
+    img = synth.render(
+        [synth.SynthBrick(BrickType.RED, 1.3, 2.2, 0.4)],
+        T_then @ camera_model(cfg.cameras[0]).T_body_cam,
+    )
+    depth = np.full(img.shape[:2], 2.8, np.float32)
+
+    def tf(x: float, t: float) -> FrameTransform:
+        return FrameTransform(timestamp=Time.from_seconds(t), parent_frame_id="world",
+                              child_frame_id="body", translation=Vector3(x=x, y=2.0, z=3.0),
+                              rotation=Quaternion(w=1.0))  # fmt: skip
+
+    async def main() -> BrickDetections:
+        async with node_pair() as (a, b):
+            async with running(UavPerceptionService, cfg, a):
+                dets = b.subscribe(b.key("perception/bricks"), BrickDetections, maxsize=4)
+                pose = b.publisher(b.key("uav_flight/tf"), FrameTransform)
+                image = b.publisher(b.key("camera_down/image"), RawImage)
+                depth_pub = b.publisher(b.key("camera_down/depth"), RawImage)
+                await asyncio.sleep(0.5)
+                for k in range(6):  # 1 m/s along x from t = 10 s, the frame taken at 11 s
+                    pose.put(tf(0.0 + k, 10.0 + k))
+                    await asyncio.sleep(0.05)
+                depth_pub.put(_depth(depth, 15.0))
+                await asyncio.sleep(0.3)
+                image.put(_raw(img, 11.0))
+                return await dets.recv(timeout=10.0)
+
+    got = asyncio.run(main())
+    assert [d.type for d in got.detections] == ["R"]
+    assert np.allclose(got.detections[0].position[:2], [1.3, 2.2], atol=0.05)
+
+
+def test_the_body_pose_at_a_stamp_interpolates_and_clamps() -> None:
+    from services.uav_perception.service import body_pose_at
+
+    def T(x: float) -> np.ndarray:
+        M = np.eye(4)
+        M[0, 3] = x
+        return M
+
+    hist = [(1.0, T(0.0)), (2.0, T(2.0)), (3.0, T(4.0))]
+    assert body_pose_at([], 1.0) is None
+    assert body_pose_at(hist, 1.5)[0, 3] == pytest.approx(1.0)
+    assert body_pose_at(hist, 2.75)[0, 3] == pytest.approx(3.5)
+    assert body_pose_at(hist, 0.5)[0, 3] == 0.0  # before the history: the oldest
+    assert body_pose_at(hist, 9.0)[0, 3] == 4.0  # after it: the latest
+    assert body_pose_at(hist, 0.0)[0, 3] == 4.0  # no stamp: the latest

@@ -140,3 +140,28 @@ def test_a_silent_steering_servo_faults_the_base_until_it_answers_again() -> Non
                     assert st.status == "idle"
 
     asyncio.run(main())
+
+
+def test_on_a_sim_clock_in_coarse_steps_the_base_still_arrives() -> None:
+    # The simulated mission's process is loaded: the sim clock moves in steps much longer than
+    # the 50 Hz control period. Here the world steps 0.25 s at a time; control and odometry
+    # must follow the time that really passed, or the base circles the goal until timeout.
+    from runtime.testing import free_tcp_endpoint, loopback_config
+    from services.sim.actuators.base import SimBaseConfig, SimBaseService
+    from services.sim.service import WorldService, WorldServiceConfig
+
+    async def main() -> None:
+        ep = free_tcp_endpoint("127.0.0.33")
+        cfg = loopback_config(listen=[ep], clock="sim")
+        async with Node.open(cfg, name="a") as a:
+            async with Node.open(loopback_config(connect=[ep]), name="b") as b:
+                world = WorldServiceConfig(rate=10.0, step=0.25, ugv_start=[-14.0, -8.0, 0.0])
+                async with running(WorldService, world, a), running(SimBaseService, SimBaseConfig(), a):  # fmt: skip
+                    await until_served(b, "bw/ugv/base/rpc/state", Empty(), BaseState)
+                    goal = [-8.97, -17.34, 1.871]
+                    st = await b.call(DRIVE, DriveTo(pose=goal), BaseState, timeout=30)
+                    assert st.status == "arrived"
+                    assert math.hypot(st.pose[0] - goal[0], st.pose[1] - goal[1]) < 0.02
+                    assert st.pose[2] == pytest.approx(goal[2], abs=0.02)
+
+    asyncio.run(main())

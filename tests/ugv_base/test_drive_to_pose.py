@@ -58,3 +58,14 @@ def test_a_straight_3_m_drive_takes_about_the_trapezoid_time() -> None:
 def test_at_the_goal_the_command_is_zero_and_arrived() -> None:
     s = step(np.array([1.0, 2.0, 0.5]), np.array([1.0, 2.0, 0.5]), np.zeros(3), 0.02)
     assert s.arrived and not s.twist.any()
+
+
+@pytest.mark.parametrize("dt", [0.1, 0.25, 0.5])
+def test_a_coarse_control_period_still_arrives(dt) -> None:
+    # A loaded process ticks late (the simulated mission at 5x runs the base at a few Hz of
+    # sim time): each step must not command more than brings the base to the goal in one
+    # period, or it overshoots and circles the goal for ever.
+    limits = DriveLimits()
+    pose, t, _, _ = simulate([-14.0, -8.0, 0.0], [-8.97, -17.34, 1.871], limits, dt=dt)
+    assert np.hypot(pose[0] + 8.97, pose[1] + 17.34) < limits.tol_xy
+    assert t < 40.0

@@ -1,0 +1,123 @@
+"""The run folder's copy of a mission config: this run's router, LiDAR port and stores.
+
+`brickwork sim mission` never edits the config it is given: it writes `run/mission.toml`
+with the router's (ephemeral) endpoint as every process's `connect`, a free UDP port on
+loopback between the world's VLP-16 emitter and the lidar service, and each mission
+machine's store in the run folder, emptied so that the mission starts from the beginning.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from runtime import ConfigError
+
+ROBOTS = ("ugv", "uav")
+FSM_SERVICES = "fsm.service:"
+ONROBOT = "services.sim.actuators.hosted:OnRobot"
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def mission_services(raw: dict[str, Any], source: str) -> dict[str, str]:
+    """Robot -> the name of the service running that robot's mission machine."""
+    robot0 = raw.get("runtime", {}).get("robot", "ugv")
+    found: dict[str, str] = {}
+    for name, table in raw.get("services", {}).items():
+        if not isinstance(table, dict):
+            continue
+        use = str(table.get("use", ""))
+        if use.startswith(FSM_SERVICES):
+            robot = robot0
+        elif use == ONROBOT and str(table.get("service", "")).startswith(FSM_SERVICES):
+            robot = str(table.get("robot", ""))
+        else:
+            continue
+        if robot in found:
+            raise ConfigError(f"{source}: services.{name}: a second mission machine for {robot}")
+        found[robot] = name
+    missing = [r for r in ROBOTS if r not in found]
+    if missing:
+        raise ConfigError(
+            f"{source}: no mission machine for {', '.join(missing)} (a [services.<name>] with "
+            f"use = 'fsm.service:...', or OnRobot with service = 'fsm.service:...')"
+        )
+    return found
+
+
+class Prepared(NamedTuple):
+    mission: Path  # the whole config: what each machine's process reads
+    stack: Path  # the same without the machines: what `brickwork up` runs
+    machines: dict[str, str]  # robot -> its mission service's name
+    stores: dict[str, Path]  # robot -> its store (emptied)
+
+
+def prepare_config(raw: dict[str, Any], source: str, run_dir: Path, router: str) -> Prepared:
+    """Write `run_dir/mission.toml` and `run_dir/stack.toml` for this run."""
+    data = json.loads(json.dumps(raw))  # a deep copy of plain TOML data
+    services = data.get("services", {})
+    data.setdefault("zenoh", {})["connect"] = [router]
+    world = services.get("world")
+    if not isinstance(world, dict):
+        raise ConfigError(f"{source}: no [services.world] table")
+    lidar = world.get("lidar", {})
+    if lidar.get("to"):
+        port = free_udp_port()
+        lidar["to"] = f"127.0.0.1:{port}"
+        for table in services.values():
+            if isinstance(table, dict) and str(table.get("use", "")).endswith(":LidarService"):
+                table.update(host="127.0.0.1", port=port)
+        if "lidar" in services and "use" not in services["lidar"]:  # the catalogue's lidar
+            services["lidar"].update(host="127.0.0.1", port=port)
+    stores: dict[str, Path] = {}
+    machines = mission_services(data, source)
+    for robot, name in machines.items():
+        store = (run_dir / f"mission-{robot}.db").resolve()
+        for suffix in ("", "-wal", "-shm"):
+            Path(f"{store}{suffix}").unlink(missing_ok=True)
+        services[name]["store"] = str(store)
+        stores[robot] = store
+    head = f"# written by `brickwork sim mission` from {source}; edits are overwritten\n"
+    mission = run_dir / "mission.toml"
+    mission.write_text(head + to_toml(data))
+    data["services"] = {n: t for n, t in services.items() if n not in machines.values()}
+    stack = run_dir / "stack.toml"
+    stack.write_text(head + to_toml(data))
+    return Prepared(mission, stack, machines, stores)
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{json.dumps(k)} = {_value(x)}" for k, x in v.items()) + " }"
+    raise ConfigError(f"cannot write {type(v).__name__} {v!r} to TOML")
+
+
+def to_toml(data: dict[str, Any]) -> str:
+    """Top-level tables as `[section]`, services as `[services.<name>]`, the rest inline."""
+    out: list[str] = []
+    for section, table in data.items():
+        if section == "services":
+            for name, svc in table.items():
+                out.append(f"\n[services.{name}]")
+                out += [f"{json.dumps(k)} = {_value(v)}" for k, v in svc.items()]
+        elif isinstance(table, dict):
+            out.append(f"\n[{section}]")
+            out += [f"{json.dumps(k)} = {_value(v)}" for k, v in table.items()]
+        else:
+            out.append(f"{json.dumps(section)} = {_value(table)}")
+    return "\n".join(out).lstrip("\n") + "\n"
