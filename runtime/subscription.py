@@ -29,6 +29,9 @@ from .messages import MSGPACK, Message, decode
 M = TypeVar("M", bound=Message)
 
 
+_SPINS = 4  # GIL hand-offs to the Zenoh thread before a consumer sleeps on an empty buffer
+
+
 class Policy(enum.Enum):
     """What a full subscription queue does with the next sample."""
 
@@ -185,6 +188,7 @@ class Subscription(Generic[M]):
         buf = self._buf
         loop = self._loop
         deadline = None if timeout is None else loop.time() + timeout
+        spins = 0
         while True:
             if buf:
                 sample = self._pop()
@@ -192,6 +196,13 @@ class Subscription(Generic[M]):
                     return sample
             if self._closed:
                 raise SubscriptionClosed(f"{self.key}: subscription closed")
+            if spins < _SPINS:
+                # Hand the GIL to Zenoh's callback thread for a moment before going to sleep:
+                # under a stream the next sample is usually there, and sleeping would cost a
+                # wake-up (a self-pipe write and an epoll round) per sample instead of per batch.
+                spins += 1
+                time.sleep(0)
+                continue
             fut = loop.create_future()
             self._waiter = fut
             if buf:  # arrived between the check and publishing the waiter
