@@ -29,6 +29,9 @@ from fsm.link import Link
 from fsm.store import MissionStore, StoreError
 from runtime import BrickworkError, RemoteError, RpcTimeout
 
+# transitions logs every transition at INFO; the machine publishes and logs its own
+logging.getLogger("transitions").setLevel(logging.WARNING)
+
 SEP = "."  # nested-state separator: manipulation.grip (leaf names themselves hold "_")
 Row = tuple[str, str | list[str], str]
 

@@ -116,6 +116,9 @@ class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     low_battery: float = 0.25  # fraction of a full battery
     pile_radius: float = 8.0  # m around the pile within which a track is a pile brick
     land_timeout: float = 60.0  # s from the land command to on the ground
+    # m below the brick's top face the descent aims at: the passive-compliance gripper is
+    # pressed onto the brick until its grasp switch closes, it does not stop at the face
+    grasp_press: float = 0.05
 
 
 def uav_slots(cfg: UavMissionConfig) -> list[dict[str, Any]]:
@@ -324,7 +327,8 @@ class UavMachine(MissionMachine):
         # no low-battery preemption between touching a brick and checking the grasp: the
         # machine must know what it holds before it flies anywhere
         n, e, alt, yaw = frames.enu_to_flight(
-            self.cfg.home, [b.pose[0], b.pose[1], b.pose[2] + 0.1, b.pose[3]]
+            self.cfg.home,
+            [b.pose[0], b.pose[1], b.pose[2] + 0.1 - self.cfg.grasp_press, b.pose[3]],
         )
         await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))  # fmt: skip
         return "touched"
