@@ -1,10 +1,11 @@
 """`brickwork demo` (what `make sim` runs): the end-to-end demonstration the project has today.
 
-The full simulated mission, the state machines driving the simulator through the real drivers
-and their peers, is not wired yet. This runs every stage that exists, on simulated data with
-ground truth, and writes a picture per stage: the arena, the UGV build plan, UGV LiDAR brick
-perception, UAV camera brick detection, tracking and wall localisation, and both mission
-machines finishing their missions through kill -9 style crashes without losing a brick.
+The full simulated mission (`brickwork sim mission`: both machines driving the real services
+over simulated actuators) runs but does not finish a mission yet. This runs every stage, on
+simulated data with ground truth, and writes a picture per stage: the arena, the UGV build
+plan, UGV LiDAR brick perception, UAV camera brick detection, tracking and wall localisation,
+and both mission machines finishing their missions through kill -9 style crashes without
+losing a brick.
 """
 
 from __future__ import annotations
@@ -208,9 +209,9 @@ def register(app: typer.Typer) -> None:
         """The end-to-end demo on simulated data (what `make sim` runs until the full mission exists)."""
         out.mkdir(parents=True, exist_ok=True)
         _say(
-            "brickwork sim: the full simulated mission (state machines driving the simulator through "
-            "the real drivers and peers) is not wired yet;\nrunning the end-to-end demo of every stage "
-            f"that exists instead. Pictures go to {out}/."
+            "brickwork sim: the full simulated mission (`brickwork sim mission`) runs but does not "
+            "finish a mission yet, so it is not wired to `make sim`;\nrunning the end-to-end demo of "
+            f"every stage instead. Pictures go to {out}/."
         )
         stages = [
             ("arena", lambda: stage_arena(out, seed)),
