@@ -25,7 +25,8 @@ def test_demo_runs_every_stage_and_writes_pictures(tmp_path):
         timeout=220,
     )
     assert r.returncode == 0, r.stderr
-    assert "does not finish a mission yet" in r.stdout  # it says that this is the demo, not the mission
+    # it says that this is the demo, not the mission
+    assert "does not finish a mission yet" in r.stdout
     assert "bricks lost 0, duplicated 0, placed twice 0" in r.stdout
     assert r.stdout.rstrip().endswith("done.")
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
