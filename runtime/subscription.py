@@ -110,6 +110,9 @@ class Subscription(Generic[M]):
         self._bad_log = _RateLimitedLog(log)
         self._fast_encoding = zenoh.Encoding(MSGPACK).with_schema(msg_type.__schema__)
         self._fast_decoder = msgspec.msgpack.Decoder(msg_type)
+        # FIFO streams spin before sleeping; a latest-value subscription (a clock, a pose)
+        # wants its sample now, not after other threads had the GIL for a switch interval
+        self._spins = 0 if policy is Policy.KEEP_LATEST else _SPINS
 
     # -- Zenoh thread ---------------------------------------------------------------------
     # Lock-free on the hot path: deque append/popleft are atomic, and the consumer publishes
@@ -196,7 +199,7 @@ class Subscription(Generic[M]):
                     return sample
             if self._closed:
                 raise SubscriptionClosed(f"{self.key}: subscription closed")
-            if spins < _SPINS:
+            if spins < self._spins:
                 # Hand the GIL to Zenoh's callback thread for a moment before going to sleep:
                 # under a stream the next sample is usually there, and sleeping would cost a
                 # wake-up (a self-pipe write and an epoll round) per sample instead of per batch.
