@@ -14,7 +14,7 @@ from typing import Annotated
 import click
 import typer
 
-from .config import DEFAULT_ROUTER, RuntimeConfig, effective, load_config
+from .config import DEFAULT_ROUTER, RuntimeConfig, effective, load_config, toml_value
 from .errors import BrickworkError, ServiceError
 
 app = typer.Typer(
@@ -72,20 +72,6 @@ def config_show(
         print(_to_toml(data))
 
 
-def _toml_value(v: object) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{json.dumps(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    return json.dumps(str(v))
-
-
 def _to_toml(data: dict, prefix: str = "") -> str:
     lines: list[str] = []
     scalars = {
@@ -98,7 +84,7 @@ def _to_toml(data: dict, prefix: str = "") -> str:
     }
     tables = {k: v for k, v in data.items() if k not in scalars}
     for k, v in scalars.items():
-        lines.append(f"{k} = {_toml_value(v)}")
+        lines.append(f"{k} = {toml_value(v)}")
     for k, v in tables.items():
         name = f"{prefix}{k}"
         sub = _to_toml(v, name + ".")

@@ -7,6 +7,7 @@ A wrong field is reported as `file: section.field: expected …, got …` (Confi
 
 from __future__ import annotations
 
+import json
 import re
 import tomllib
 from pathlib import Path
@@ -190,3 +191,21 @@ def effective(
             table.update(entry.fields)
         out["services"][name] = table
     return out
+
+
+def toml_value(v: object, strict: bool = False) -> str:
+    """A value as inline TOML. Unknown types become strings, or a ConfigError when `strict`."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x, strict) for x in v) + "]"
+    if isinstance(v, dict):
+        items = (f"{json.dumps(k)} = {toml_value(x, strict)}" for k, x in v.items())
+        return "{ " + ", ".join(items) + " }"
+    if strict:
+        raise ConfigError(f"cannot write {type(v).__name__} {v!r} to TOML")
+    return json.dumps(str(v))

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from runtime import ConfigError
+from runtime.config import toml_value
 
 ROBOTS = ("ugv", "uav")
 FSM_SERVICES = "fsm.service:"
@@ -93,20 +94,6 @@ def prepare_config(raw: dict[str, Any], source: str, run_dir: Path, router: str)
     return Prepared(mission, stack, machines, stores)
 
 
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{json.dumps(k)} = {_value(x)}" for k, x in v.items()) + " }"
-    raise ConfigError(f"cannot write {type(v).__name__} {v!r} to TOML")
-
-
 def to_toml(data: dict[str, Any]) -> str:
     """Top-level tables as `[section]`, services as `[services.<name>]`, the rest inline."""
     out: list[str] = []
@@ -114,10 +101,10 @@ def to_toml(data: dict[str, Any]) -> str:
         if section == "services":
             for name, svc in table.items():
                 out.append(f"\n[services.{name}]")
-                out += [f"{json.dumps(k)} = {_value(v)}" for k, v in svc.items()]
+                out += [f"{json.dumps(k)} = {toml_value(v, strict=True)}" for k, v in svc.items()]
         elif isinstance(table, dict):
             out.append(f"\n[{section}]")
-            out += [f"{json.dumps(k)} = {_value(v)}" for k, v in table.items()]
+            out += [f"{json.dumps(k)} = {toml_value(v, strict=True)}" for k, v in table.items()]
         else:
-            out.append(f"{json.dumps(section)} = {_value(table)}")
+            out.append(f"{json.dumps(section)} = {toml_value(table, strict=True)}")
     return "\n".join(out).lstrip("\n") + "\n"
