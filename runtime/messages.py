@@ -8,6 +8,7 @@ Decoders also accept `application/json;<schema>` (replayed recordings, foreign t
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import cache
 from typing import Any, ClassVar, TypeVar
 
@@ -23,8 +24,13 @@ _REGISTRY: dict[str, type[Message]] = {}
 M = TypeVar("M", bound="Message")
 
 
-class Message(msgspec.Struct, kw_only=True):
-    """Base of every wire message. Subclasses set `__schema__ = "pkg.Name"`."""
+class Message(msgspec.Struct, kw_only=True, gc=False):
+    """Base of every wire message. Subclasses set `__schema__ = "pkg.Name"`.
+
+    Messages are plain data and never part of a reference cycle, so the garbage collector
+    does not track them (`gc=False`): a stream of decoded messages then triggers no
+    collections, which cost about a fifth of a small message's decode.
+    """
 
     __schema__: ClassVar[str] = ""
 
@@ -75,12 +81,9 @@ _encoder = msgspec.msgpack.Encoder()
 _json_encoder = msgspec.json.Encoder()
 
 
-def encode(msg: Message) -> bytes:
-    return _encoder.encode(msg)
-
-
-def encode_json(msg: Message) -> bytes:
-    return _json_encoder.encode(msg)
+# The encoders' own methods, not wrappers: a Python call less on every publish.
+encode: Callable[[Message], bytes] = _encoder.encode
+encode_json: Callable[[Message], bytes] = _json_encoder.encode
 
 
 @cache

@@ -57,13 +57,20 @@ def zenoh_config(config: RuntimeConfig) -> zenoh.Config:
 
 
 class Publisher:
-    """A typed publisher: `put(msg)` encodes with MessagePack and tags the schema."""
+    """A typed publisher: `put(msg)` encodes with MessagePack and tags the schema.
 
-    def __init__(self, zpub: Any, key: str, msg_type: type[Message]) -> None:
+    The encoding is declared once with the Zenoh publisher: passing it to every `put` costs
+    a conversion per message, about a fifth of a small message's publish time.
+    """
+
+    def __init__(
+        self, zpub: Any, key: str, msg_type: type[Message], encoding: zenoh.Encoding
+    ) -> None:
         self._pub = zpub
+        self._put = zpub.put
         self.key = key
         self.msg_type = msg_type
-        self.encoding = zenoh.Encoding(MSGPACK).with_schema(msg_type.__schema__)
+        self.encoding = encoding
         self.sent = 0
 
     def put(self, msg: Message, attachment: bytes | None = None) -> None:
@@ -71,7 +78,10 @@ class Publisher:
             raise TypeError(
                 f"{self.key}: expected {self.msg_type.__name__}, got {type(msg).__name__}"
             )
-        self._pub.put(encode(msg), encoding=self.encoding, attachment=attachment)
+        if attachment is None:
+            self._put(encode(msg))
+        else:
+            self._put(encode(msg), attachment=attachment)
         self.sent += 1
 
     def put_raw(self, payload: bytes, encoding: str) -> None:
@@ -164,8 +174,11 @@ class Node:
         self, key: str, msg_type: type[Message], *, express: bool = False, block: bool = False
     ) -> Publisher:
         cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
-        zpub = self.session.declare_publisher(key, congestion_control=cc, express=express)
-        pub = Publisher(zpub, key, msg_type)
+        encoding = zenoh.Encoding(MSGPACK).with_schema(msg_type.__schema__)
+        zpub = self.session.declare_publisher(
+            key, encoding=encoding, congestion_control=cc, express=express
+        )
+        pub = Publisher(zpub, key, msg_type, encoding)
         self._entities.append(pub)
         return pub
 
@@ -179,7 +192,7 @@ class Node:
     ) -> Subscription[M]:
         """Typed subscription; `recv_full()` also gives each sample's key and timestamp."""
         sub: Subscription[M] = Subscription(key, msg_type, self.loop, maxsize, policy, self.log)
-        sub._zenoh_sub = self.session.declare_subscriber(key, sub._on_sample)
+        sub.attach(self.session.declare_subscriber(key, sub.zenoh_handler()))
         self._subs.append(sub)
         return sub
 
@@ -330,8 +343,8 @@ class Node:
         sub: Subscription[Any] = Subscription(
             sel, Message, self.loop, 256, Policy.DROP_OLDEST, self.log
         )
-        sub._zenoh_sub = self.session.liveliness().declare_subscriber(
-            sel, sub._on_sample, history=True
+        sub.attach(
+            self.session.liveliness().declare_subscriber(sel, sub.zenoh_handler(), history=True)
         )
         self._subs.append(sub)
         return sub

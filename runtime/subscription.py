@@ -1,19 +1,24 @@
-"""A subscription as an async iterator, bridged from Zenoh's callback thread.
+"""A subscription as an async iterator over one of Zenoh's own channels.
 
-The Zenoh callback only appends the sample to a bounded buffer and wakes the event loop when
-the consumer is waiting and no wake-up is pending: one `call_soon_threadsafe` per batch, not
-per sample. The callback touches nothing of the sample: every attribute read crosses into
-Rust and holds the GIL the consumer needs (reading payload, encoding, key, timestamp and kind
-there halved the throughput). The buffer holds at most `maxsize` Zenoh samples, as Zenoh's own
-FIFO handler does; the payload is copied out and decoded on the consumer side (large
-payloads stay fast because `Node.open` keeps freed memory in the process: `runtime.memory`).
-A sample that fails to decode is counted, logged (rate-limited) and skipped, and the subscription goes on.
+Samples queue in a Zenoh channel on the Rust side (a FIFO for `Policy.BLOCK`, a ring for the
+dropping policies), so Zenoh's threads never take the GIL: a Python callback per sample, on
+the thread Zenoh runs callbacks from, cost the consumer about a third of its throughput in
+GIL hand-offs. The consumer drains the channel with `try_recv` on the event loop. When the
+channel is empty it hands the GIL away a few times (a stream's next sample is usually on its
+way), then asks the subscription's waiter thread to block in the channel's `recv` (which
+releases the GIL) and sleeps until that thread hands it the sample: one wake-up per batch,
+never one per sample. While the waiter is out, the consumer takes nothing from the channel
+itself, so samples stay in order.
+
+The payload is copied out and decoded on the consumer side (large payloads stay fast because
+`Node.open` keeps freed memory in the process: `runtime.memory`). A sample that fails to
+decode is counted, logged (rate-limited) and skipped, and the subscription goes on.
 """
 
 from __future__ import annotations
 
 import asyncio
-import collections
+import contextlib
 import enum
 import logging
 import threading
@@ -78,7 +83,11 @@ class _RateLimitedLog:
 
 
 class Subscription(Generic[M]):
-    """Typed, bounded subscription. Iterate it with `async for`, or `await recv()`."""
+    """Typed, bounded subscription. Iterate it with `async for`, or `await recv()`.
+
+    Made by `Node.subscribe`: it declares the Zenoh subscriber with `zenoh_handler()` and
+    hands it over with `attach()`.
+    """
 
     def __init__(
         self,
@@ -96,16 +105,19 @@ class Subscription(Generic[M]):
         self.maxsize = 1 if policy is Policy.KEEP_LATEST else maxsize
         self.policy = policy
         self._loop = loop
-        self._buf: collections.deque[Any] = collections.deque()
-        self._lock = threading.Lock()
-        self._not_full = threading.Condition(self._lock)
-        self._waiter: asyncio.Future[None] | None = None
-        self._wake_pending = False
-        self._producer_waiting = False
-        self._closed = False
         self._zenoh_sub: Any = None
-        self.received = 0
-        self.dropped = 0
+        self._try_recv: Any = None
+        self._recv: Any = None
+        # The waiter thread: the consumer releases `_ask` when it wants to sleep; the thread
+        # blocks in the channel's recv and hands the sample over through `_deliver`.
+        self._ask = threading.Lock()
+        self._ask.acquire()
+        self._thread: threading.Thread | None = None
+        self._out = False  # the waiter thread is receiving: the consumer must not take
+        self._handed: Any = None  # the sample the waiter thread received
+        self._direct = True  # neither: the consumer takes from the channel itself
+        self._waiter: asyncio.Future[None] | None = None
+        self._closed = False
         self.decode_errors = 0
         self._bad_log = _RateLimitedLog(log)
         self._fast_encoding = zenoh.Encoding(MSGPACK).with_schema(msg_type.__schema__)
@@ -114,52 +126,61 @@ class Subscription(Generic[M]):
         # wants its sample now, not after other threads had the GIL for a switch interval
         self._spins = 0 if policy is Policy.KEEP_LATEST else _SPINS
 
-    # -- Zenoh thread ---------------------------------------------------------------------
-    # Lock-free on the hot path: deque append/popleft are atomic, and the consumer publishes
-    # its waiter *before* re-checking the buffer, so a sample is never left without a wake-up.
-    def _on_sample(self, sample: Any) -> None:
-        if self._closed:
-            return
-        buf = self._buf
-        if len(buf) >= self.maxsize:
-            if self.policy is Policy.BLOCK:
-                with self._not_full:
-                    self._producer_waiting = True
-                    while len(buf) >= self.maxsize and not self._closed:
-                        self._not_full.wait(0.1)
-                    self._producer_waiting = False
-                if self._closed:
-                    return
-            else:
-                try:
-                    buf.popleft()
-                    self.dropped += 1
-                except IndexError:  # the consumer emptied it meanwhile
-                    pass
-        buf.append(sample)
-        self.received += 1
-        if self._waiter is not None and not self._wake_pending:
-            self._wake_pending = True
+    def zenoh_handler(self) -> Any:
+        """The Zenoh channel to declare the subscriber with: its size and overflow policy."""
+        if self.policy is Policy.BLOCK:
+            return zenoh.handlers.FifoChannel(self.maxsize)
+        return zenoh.handlers.RingChannel(self.maxsize)
+
+    def attach(self, zenoh_sub: Any) -> None:
+        """Take the Zenoh subscriber declared with `zenoh_handler()`."""
+        self._zenoh_sub = zenoh_sub
+        handler = zenoh_sub.handler
+        self._try_recv = handler.try_recv
+        self._recv = handler.recv
+
+    # -- the waiter thread ----------------------------------------------------------------
+    def _wait_loop(self) -> None:
+        recv = self._recv
+        while True:
+            self._ask.acquire()
+            if self._closed:
+                break
             try:
-                self._loop.call_soon_threadsafe(self._wake)
+                sample = recv()  # blocks with the GIL released
+            except Exception:  # zenoh.ZError: undeclared, or the session closed
+                self._closed = True
+                sample = None
+            try:
+                self._loop.call_soon_threadsafe(self._deliver, sample)
             except RuntimeError:  # loop already closed during shutdown
-                pass
+                break
+            if sample is None:
+                break
 
     # -- event loop -----------------------------------------------------------------------
-    def _wake(self) -> None:
-        self._wake_pending = False
+    def _deliver(self, sample: Any) -> None:
+        self._out = False
+        self._handed = sample
         w = self._waiter
         if w is not None and not w.done():
             w.set_result(None)
 
-    def _pop(self) -> Any:
-        try:
-            sample = self._buf.popleft()
-        except IndexError:
-            return None
-        if self._producer_waiting:
-            with self._not_full:
-                self._not_full.notify()
+    def _take(self) -> Any:
+        """A sample without waiting, or None."""
+        if self._direct:
+            try:
+                return self._try_recv()
+            except zenoh.ZError:  # undeclared, or the session closed
+                self._closed = True
+                return None
+        sample = self._handed
+        if sample is not None:
+            self._handed = None
+            self._direct = True
+            if self.policy is Policy.KEEP_LATEST:  # newer ones may have come meanwhile
+                while (newer := self._take()) is not None:
+                    sample = newer
         return sample
 
     def _decode(self, sample: Any) -> M | None:
@@ -188,29 +209,33 @@ class Subscription(Generic[M]):
         return (s.payload.to_bytes(), str(s.encoding), str(s.key_expr), s.timestamp, s.kind)
 
     async def _next_sample(self, timeout: float | None) -> Any:
-        buf = self._buf
         loop = self._loop
         deadline = None if timeout is None else loop.time() + timeout
         spins = 0
         while True:
-            if buf:
-                sample = self._pop()
-                if sample is not None:
-                    return sample
+            sample = self._take()
+            if sample is not None:
+                return sample
             if self._closed:
                 raise SubscriptionClosed(f"{self.key}: subscription closed")
-            if spins < self._spins:
-                # Hand the GIL to Zenoh's callback thread for a moment before going to sleep:
-                # under a stream the next sample is usually there, and sleeping would cost a
-                # wake-up (a self-pipe write and an epoll round) per sample instead of per batch.
-                spins += 1
-                time.sleep(0)
-                continue
+            if not self._out:
+                if spins < self._spins:
+                    # Hand the GIL and the core away for a moment before going to sleep:
+                    # under a stream the next sample is usually on its way, and sleeping
+                    # costs two thread wake-ups.
+                    spins += 1
+                    time.sleep(0)
+                    continue
+                if self._thread is None:
+                    self._thread = threading.Thread(
+                        target=self._wait_loop, name=f"bw-sub {self.key}", daemon=True
+                    )
+                    self._thread.start()
+                self._out = True
+                self._direct = False
+                self._ask.release()
             fut = loop.create_future()
             self._waiter = fut
-            if buf:  # arrived between the check and publishing the waiter
-                self._waiter = None
-                continue
             handle = None
             if deadline is not None:
                 remaining = deadline - loop.time()
@@ -224,7 +249,7 @@ class Subscription(Generic[M]):
                 self._waiter = None
                 if handle is not None:
                     handle.cancel()
-            if result is _TIMEOUT and not buf:
+            if result is _TIMEOUT and self._handed is None:
                 raise TimeoutError(f"{self.key}: nothing received within {timeout:g} s")
 
     async def recv_full(self, timeout: float | None = None) -> Received[M]:
@@ -237,17 +262,16 @@ class Subscription(Generic[M]):
 
     async def recv(self, timeout: float | None = None) -> M:
         """The next message that decodes. Raises TimeoutError after `timeout` seconds."""
-        buf = self._buf
         while True:
-            # fast path, inlined: a buffered sample of the expected encoding
-            try:
-                sample = buf.popleft()
-            except IndexError:
+            # fast path, inlined: a sample waiting in the channel, of the expected encoding
+            sample = None
+            if self._direct:
+                try:
+                    sample = self._try_recv()
+                except zenoh.ZError:  # undeclared, or the session closed
+                    self._closed = True
+            if sample is None:
                 sample = await self._next_sample(timeout)
-            else:
-                if self._producer_waiting:
-                    with self._not_full:
-                        self._not_full.notify()
             if sample.encoding == self._fast_encoding:
                 try:
                     return self._fast_decoder.decode(sample.payload.to_bytes())
@@ -260,14 +284,8 @@ class Subscription(Generic[M]):
     def latest(self) -> M | None:
         """The newest buffered message, without waiting (None if nothing new)."""
         last = None
-        while self._buf:
-            try:
-                last = self._buf.popleft()
-            except IndexError:
-                break
-        if self.policy is Policy.BLOCK:
-            with self._not_full:
-                self._not_full.notify_all()
+        while (sample := self._take()) is not None:
+            last = sample
         return None if last is None else self._decode(last)
 
     def __aiter__(self) -> Subscription[M]:
@@ -281,17 +299,20 @@ class Subscription(Generic[M]):
 
     def close(self) -> None:
         self._closed = True
-        with self._not_full:
-            self._not_full.notify_all()
-        w = self._waiter
         if self._zenoh_sub is not None:
             try:
-                self._zenoh_sub.undeclare()
+                self._zenoh_sub.undeclare()  # the waiter thread's recv raises and it ends
             except Exception:  # session already closed
                 pass
             self._zenoh_sub = None
-        if w is not None and not w.done():
-            try:
+        if self._thread is not None and not self._out:
+            with contextlib.suppress(RuntimeError):  # closed twice
+                self._ask.release()  # the waiter thread is parked on `_ask`: let it see closed
+        if self._waiter is not None:
+            with contextlib.suppress(RuntimeError):  # loop already closed during shutdown
                 self._loop.call_soon_threadsafe(self._wake)
-            except RuntimeError:
-                pass
+
+    def _wake(self) -> None:
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(None)

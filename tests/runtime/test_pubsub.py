@@ -58,15 +58,17 @@ def test_flood_into_small_queue(policy):
                 while len(got) < n:
                     got.append((await sub.recv(timeout=5)).seq)
                 assert got == list(range(n))
-                assert sub.dropped == 0
             elif policy is Policy.KEEP_LATEST:
                 assert (await sub.recv(timeout=5)).seq == n - 1
-                assert sub.dropped == n - 1
             else:
                 for _ in range(4):
                     got.append((await sub.recv(timeout=5)).seq)
                 assert got == list(range(n - 4, n))
-                assert sub.dropped == n - 4
+            # nothing else is queued: the next receive waits, and gets the next sample
+            with pytest.raises(TimeoutError):
+                await sub.recv(timeout=0.2)
+            pub.put(Ping(seq=n))
+            assert (await sub.recv(timeout=5)).seq == n
 
     asyncio.run(go())
 
