@@ -116,3 +116,36 @@ def test_recv_timeout_names_the_key():
                 await sub.recv(timeout=0.2)
 
     asyncio.run(go())
+
+
+@pytest.mark.parametrize("policy", [Policy.KEEP_LATEST, Policy.DROP_OLDEST, Policy.BLOCK])
+def test_a_sample_after_a_timeout_is_not_lost_and_closing_ends_the_waiter(policy):
+    """A receive that timed out leaves the subscription's waiter thread in Zenoh's recv: the
+    next sample still arrives, in order, and closing the node ends that thread."""
+
+    async def go():
+        async with node_pair() as (a, b):
+            sub = b.subscribe("bw/test/late", Ping, maxsize=8, policy=policy)
+            await asyncio.sleep(0.2)
+            with pytest.raises(TimeoutError):
+                await sub.recv(timeout=0.1)
+            pub = a.publisher("bw/test/late", Ping, block=True)
+            pub.put(Ping(seq=1))
+            pub.put(Ping(seq=2))
+            await asyncio.sleep(0.2)
+            got = [(await sub.recv(timeout=5)).seq]
+            if policy is not Policy.KEEP_LATEST:
+                got.append((await sub.recv(timeout=5)).seq)
+                assert got == [1, 2]
+            else:
+                assert got == [2]  # the newest only
+            with pytest.raises(TimeoutError):
+                await sub.recv(timeout=0.1)  # the waiter thread is in recv again
+            waiter = sub._thread
+            assert waiter is not None and waiter.is_alive()
+        waiter.join(2)
+        assert not waiter.is_alive()
+        with pytest.raises(StopAsyncIteration):
+            await sub.__anext__()
+
+    asyncio.run(go())
