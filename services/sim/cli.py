@@ -192,12 +192,17 @@ def _mission(app: typer.Typer) -> None:
         startup_timeout: Annotated[
             float, typer.Option("--startup-timeout", help="Wall s to wait for the sim clock.")
         ] = 120.0,
+        robots: Annotated[
+            str, typer.Option("--robots", help="Whose machines run: ugv,uav (default), ugv, uav.")
+        ] = "ugv,uav",
     ) -> None:
         """The full simulated mission: router + stack + both machines, until both are done."""
+        from services.sim.mission_config import parse_robots
         from services.sim.mission_run import run_mission
 
         try:
-            code = run_mission(config, out, time_limit, startup_timeout)
+            code = run_mission(config, out, time_limit, startup_timeout,
+                               robots=parse_robots(robots))  # fmt: skip
         except (BrickworkError, OSError) as e:
             raise _fail(str(e), getattr(e, "exit_code", 1)) from None
         raise typer.Exit(code)

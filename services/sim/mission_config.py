@@ -27,8 +27,19 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def mission_services(raw: dict[str, Any], source: str) -> dict[str, str]:
-    """Robot -> the name of the service running that robot's mission machine."""
+def parse_robots(text: str) -> tuple[str, ...]:
+    """`--robots` ("ugv,uav", "uav") -> the robots in ROBOTS' order; ConfigError if unknown."""
+    asked = [r.strip() for r in text.split(",") if r.strip()]
+    unknown = [r for r in asked if r not in ROBOTS]
+    if unknown or not asked:
+        raise ConfigError(
+            f"--robots: expected a comma-separated list of {', '.join(ROBOTS)}, got {text!r}"
+        )
+    return tuple(r for r in ROBOTS if r in asked)
+
+
+def _machines(raw: dict[str, Any], source: str) -> dict[str, str]:
+    """Robot -> the mission machine's service name, for every machine the config has."""
     robot0 = raw.get("runtime", {}).get("robot", "ugv")
     found: dict[str, str] = {}
     for name, table in raw.get("services", {}).items():
@@ -44,24 +55,36 @@ def mission_services(raw: dict[str, Any], source: str) -> dict[str, str]:
         if robot in found:
             raise ConfigError(f"{source}: services.{name}: a second mission machine for {robot}")
         found[robot] = name
-    missing = [r for r in ROBOTS if r not in found]
+    return found
+
+
+def mission_services(
+    raw: dict[str, Any], source: str, robots: tuple[str, ...] = ROBOTS
+) -> dict[str, str]:
+    """Robot -> the name of the service running that robot's mission machine (of `robots`)."""
+    found = _machines(raw, source)
+    missing = [r for r in robots if r not in found]
     if missing:
         raise ConfigError(
             f"{source}: no mission machine for {', '.join(missing)} (a [services.<name>] with "
             f"use = 'fsm.service:...', or OnRobot with service = 'fsm.service:...')"
         )
-    return found
+    return {r: found[r] for r in robots}
 
 
 class Prepared(NamedTuple):
     mission: Path  # the whole config: what each machine's process reads
     stack: Path  # the same without the machines: what `brickwork up` runs
-    machines: dict[str, str]  # robot -> its mission service's name
+    machines: dict[str, str]  # robot -> its mission service's name (the robots asked for)
     stores: dict[str, Path]  # robot -> its store (emptied)
 
 
-def prepare_config(raw: dict[str, Any], source: str, run_dir: Path, router: str) -> Prepared:
-    """Write `run_dir/mission.toml` and `run_dir/stack.toml` for this run."""
+def prepare_config(
+    raw: dict[str, Any], source: str, run_dir: Path, router: str, robots: tuple[str, ...] = ROBOTS
+) -> Prepared:
+    """Write `run_dir/mission.toml` and `run_dir/stack.toml` for this run. The stack is the
+    whole world either way; only the machines of `robots` are run (the others' services are
+    left out of both files, so a one-robot run sees one robot's mission)."""
     data = json.loads(json.dumps(raw))  # a deep copy of plain TOML data
     services = data.get("services", {})
     data.setdefault("zenoh", {})["connect"] = [router]
@@ -78,7 +101,9 @@ def prepare_config(raw: dict[str, Any], source: str, run_dir: Path, router: str)
         if "lidar" in services and "use" not in services["lidar"]:  # the catalogue's lidar
             services["lidar"].update(host="127.0.0.1", port=port)
     stores: dict[str, Path] = {}
-    machines = mission_services(data, source)
+    machines = mission_services(data, source, robots)
+    for name in set(_machines(data, source).values()) - set(machines.values()):
+        del services[name]
     for robot, name in machines.items():
         store = (run_dir / f"mission-{robot}.db").resolve()
         for suffix in ("", "-wal", "-shm"):

@@ -6,7 +6,8 @@ both mission machines) as child processes, watches the machines' `bw/<robot>/fsm
 topics and the world's score, prints progress, and stops at both machines `done`, at a
 machine in `failed`, at the sim-time limit, or when the stack dies. Then it writes
 `mission.json` and one state-timeline PNG per machine, stops every child (SIGTERM, SIGKILL
-after 5 s) and exits 0 only if both machines finished.
+after 5 s) and exits 0 only if both machines finished. `robots` runs only some of the
+machines (`--robots uav`: the whole world, the UAV's mission alone).
 
 The runner is in `services/` and may not import `fsm/`: it decodes the machines' states with
 the type the message registry has for `bw.fsm.MachineState`, and draws the timelines with
@@ -54,10 +55,14 @@ class Machine:
 
 @dataclass
 class Progress:
-    machines: dict[str, Machine] = field(default_factory=lambda: {r: Machine() for r in ROBOTS})
+    robots: tuple[str, ...] = ROBOTS
+    machines: dict[str, Machine] = field(default_factory=dict)
     score: dict[str, Any] = field(default_factory=dict)
     sim_time: float = 0.0
     reason: str = ""
+
+    def __post_init__(self) -> None:
+        self.machines = self.machines or {r: Machine() for r in self.robots}
 
     def line(self) -> str:
         parts = [f"t={self.sim_time:7.1f} s"]
@@ -177,7 +182,7 @@ async def watch(node: Node, children: Children, progress: Progress, time_limit: 
     """Follow the machines and the score until a stop condition; sets `progress.reason`."""
     state_cls = _state_type()
     subs = {r: node.subscribe(node.key("fsm/state", robot=r), state_cls, maxsize=256)
-            for r in ROBOTS}  # fmt: skip
+            for r in progress.machines}  # fmt: skip
     score_key = node.key(m.RPC_SCORE, robot="sim")
     for robot, sub in subs.items():
         node.spawn(_follow(sub, robot, progress, node, out), name=f"follow {robot}")
@@ -192,7 +197,7 @@ async def watch(node: Node, children: Children, progress: Progress, time_limit: 
             print(progress.line(), file=out, flush=True)
         states = {r: mach.state for r, mach in progress.machines.items()}
         if all(s == "done" for s in states.values()):
-            progress.reason = "both machines done"
+            progress.reason = "both machines done" if len(states) > 1 else "machine done"
             return
         failed = [r for r, s in states.items() if s == "failed"]
         if failed:
@@ -259,8 +264,9 @@ def _timeline(robot: str, store: Path, png: Path) -> str:
 
 
 def run_mission(config: Path, out_dir: Path, time_limit: float = 600.0,
-                startup_timeout: float = 120.0, out: TextIO = sys.stdout) -> int:  # fmt: skip
-    """Run the mission; returns the exit code (0 = both machines done)."""
+                startup_timeout: float = 120.0, out: TextIO = sys.stdout,
+                robots: tuple[str, ...] = ROBOTS) -> int:  # fmt: skip
+    """Run the mission of `robots`; returns the exit code (0 = all their machines done)."""
     if time_limit <= 0:
         raise ConfigError(f"--time-limit: must be > 0 sim seconds, got {time_limit:g}")
     run_dir = out_dir / "run"
@@ -272,10 +278,10 @@ def run_mission(config: Path, out_dir: Path, time_limit: float = 600.0,
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"{config}: {exc}") from None
     router = free_tcp_endpoint()
-    prep = prepare_config(raw, str(config), run_dir, router)
+    prep = prepare_config(raw, str(config), run_dir, router, robots)
     stores = prep.stores
     children = Children(run_dir)
-    progress = Progress()
+    progress = Progress(robots=tuple(prep.machines))
     wall0 = time.monotonic()
     codes: dict[str, int | None] = {}
     print(f"mission: {config} -> {run_dir} (router {router}, limit {time_limit:g} sim s)",
@@ -297,7 +303,7 @@ def run_mission(config: Path, out_dir: Path, time_limit: float = 600.0,
         codes = children.stop()
     wall = time.monotonic() - wall0
     pngs: dict[str, str] = {}
-    for robot in ROBOTS:
+    for robot in progress.machines:
         png = out_dir / f"timeline_{robot}.png"
         why = _timeline(robot, stores[robot], png)
         pngs[robot] = str(png) if not why else ""

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from runtime import ConfigError
-from services.sim.mission_config import mission_services, prepare_config
+from services.sim.mission_config import mission_services, parse_robots, prepare_config
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -99,3 +99,18 @@ def test_a_config_without_both_machines_is_a_one_line_error(tmp_path: Path) -> N
     r = subprocess.run(argv[:-2] + ["--time-limit", "0"], capture_output=True, text=True,
                        timeout=60)  # fmt: skip
     assert r.returncode == 2 and r.stderr.startswith("error: --time-limit: must be > 0")
+
+
+def test_robots_uav_runs_the_uav_machine_alone_in_the_whole_world(tmp_path: Path) -> None:
+    raw = tomllib.loads(CONFIG.read_text())
+    prep = prepare_config(raw, str(CONFIG), tmp_path, "tcp/127.0.0.85:7999", ("uav",))
+    mission = tomllib.loads(prep.mission.read_text())
+    stack = tomllib.loads(prep.stack.read_text())
+    assert prep.machines == {"uav": "uav_mission"} and set(prep.stores) == {"uav"}
+    assert "ugv_mission" not in mission["services"]
+    # the world and every other service still run: only the UGV's machine is left out
+    assert set(stack["services"]) == set(raw["services"]) - {"ugv_mission", "uav_mission"}
+    assert parse_robots("uav") == ("uav",) and parse_robots("uav, ugv") == ("ugv", "uav")
+    for bad in ("", "uav,drone"):
+        with pytest.raises(ConfigError, match="--robots: expected a comma-separated list"):
+            parse_robots(bad)
