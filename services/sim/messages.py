@@ -89,11 +89,13 @@ class SetTcp(Message):
 
 
 class SetUav(Message):
-    """From the autopilot peer: the UAV's body pose in the world, and its gripper."""
+    """From the autopilot peer: the UAV's body pose in the world, and its gripper: the magnet
+    (None = unchanged) and how far the compliant plate is pushed up towards the body (m)."""
 
     __schema__ = "bw.sim.SetUav"
     pose: Pose = msgspec.field(default_factory=Pose)
     gripper: bool | None = None
+    plate_lift: float = 0.0
 
 
 class WorldReply(Message):

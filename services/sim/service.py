@@ -175,7 +175,8 @@ class WorldService(Service):
         next_truth = self.t
         while True:
             self.t += c.step
-            self.world.step()
+            if evs := self.world.step():
+                self._reply(list(evs), None)  # (the events topic gets them)
             self._clock.put(Clock(time=Time.from_seconds(self.t), rate=c.rate))
             self._tick.set()
             self._tick = asyncio.Event()
@@ -279,21 +280,27 @@ class WorldService(Service):
         return m.WorldReply(events=out, holding=holding)
 
     async def _set_robot_pose(self, req: m.SetRobotPose) -> m.WorldReply:
-        self.world.set_robot_pose(req.robot, m.from_pose(req.pose))
-        return self._reply([], None)
+        evs = self.world.set_robot_pose(req.robot, m.from_pose(req.pose))
+        return self._reply(list(evs), None)
 
     async def _set_tcp(self, req: m.SetTcp) -> m.WorldReply:
         T = m.from_pose(req.pose)
         if req.holder == "ugv_gripper":
             T = self._mount @ T  # the arm's base sits on the UGV at the configured mount
-        self.world.set_tcp(req.holder, T)
-        ev = None if req.magnet is None else self.world.set_magnet(req.holder, req.magnet)
-        return self._reply([ev], req.holder)
+        evs: list[Event | None] = list(self.world.set_tcp(req.holder, T))
+        evs.append(None if req.magnet is None else self.world.set_magnet(req.holder, req.magnet))
+        return self._reply(evs, req.holder)
 
     async def _set_uav(self, req: m.SetUav) -> m.WorldReply:
-        self.world.set_robot_pose("uav", m.from_pose(req.pose))
-        ev = None if req.gripper is None else self.world.set_magnet("uav_gripper", req.gripper)
-        return self._reply([ev], "uav_gripper")
+        # the plate rides up its compliant rods when pressed onto something
+        tcp = pose(0.0, 0.0, -self.config.uav_gripper_offset + req.plate_lift)
+        evs: list[Event | None] = list(
+            self.world.set_robot_pose("uav", m.from_pose(req.pose), {"uav_gripper": tcp})
+        )
+        evs.append(
+            None if req.gripper is None else self.world.set_magnet("uav_gripper", req.gripper)
+        )
+        return self._reply(evs, "uav_gripper")
 
     async def _score(self, req: m.ScoreRequest) -> m.ScoreReply:
         bricks = self.world.scene.bricks

@@ -75,17 +75,24 @@ class WorldState:
         self.events: list[Event] = []
 
     # --- commands from the hardware peers -----------------------------------------------------
-    def set_robot_pose(self, robot: str, T_world_robot: np.ndarray) -> None:
+    def set_robot_pose(
+        self, robot: str, T_world_robot: np.ndarray, tcps: dict[str, np.ndarray] | None = None
+    ) -> list[Event]:
+        """Move a robot (and, in the same instant, its grippers' TCPs); returns the grasps
+        the move caused (an energised magnet brought onto a brick takes it)."""
         if robot not in self.robots:
             raise SceneError(
                 f"world: unknown robot {robot!r} (expected one of {sorted(self.robots)})"
             )
+        holders = {h: self._holder(h) for h in tcps or {}}
         self.robots[robot] = np.asarray(T_world_robot, float)
-        self._follow()
+        for name, T in (tcps or {}).items():
+            holders[name].T_robot_tcp = np.asarray(T, float)
+        return self._follow()
 
-    def set_tcp(self, holder: str, T_robot_tcp: np.ndarray) -> None:
+    def set_tcp(self, holder: str, T_robot_tcp: np.ndarray) -> list[Event]:
         self._holder(holder).T_robot_tcp = np.asarray(T_robot_tcp, float)
-        self._follow()
+        return self._follow()
 
     def set_magnet(self, holder: str, on: bool) -> Event | None:
         """Switch a gripper's magnet: on takes the brick under the TCP (if any), off releases."""
@@ -101,9 +108,9 @@ class WorldState:
         h = self._holder(holder)
         return self.robots[h.robot] @ h.T_robot_tcp
 
-    def step(self) -> None:
+    def step(self) -> list[Event]:
         """Bring held and stored bricks along with their robots (call after moving robots)."""
-        self._follow()
+        return self._follow()
 
     # --- rules ----------------------------------------------------------------------------------
     def _holder(self, name: str) -> Holder:
@@ -113,7 +120,9 @@ class WorldState:
             )
         return self.holders[name]
 
-    def _follow(self) -> None:
+    def _follow(self) -> list[Event]:
+        """Held and stored bricks move with their robots; an energised magnet holding nothing
+        takes the brick it has come onto (it need not be switched on right there)."""
         for h in self.holders.values():
             if h.brick is not None:
                 b = self.scene.brick(h.brick)
@@ -121,6 +130,8 @@ class WorldState:
         base = self.robots["ugv"]
         for bid, T_base_brick in self._stored.items():
             self.scene.brick(bid).pose = base @ T_base_brick
+        grasps = [self._grasp(n) for n, h in self.holders.items() if h.magnet and h.brick is None]
+        return [ev for ev in grasps if ev is not None]
 
     def _grasp(self, holder: str) -> Event | None:
         T_tcp = self.tcp_world(holder)

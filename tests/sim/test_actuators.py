@@ -263,11 +263,18 @@ def test_uav_grasps_a_pile_brick_and_places_it_on_the_wall() -> None:
             n, e = ne(target.pose.position.x, target.pose.position.y)
             top = target.pose.position.z + 0.1
             await call(b, f"{UAV}/goto", fm.Goto(north=n, east=e, altitude=1.2), fm.FlightResult)
-            r = await call(
-                b, f"{UAV}/descend_to", fm.DescendTo(north=n, east=e, altitude=top), fm.FlightResult
-            )
-            assert r.altitude == pytest.approx(top, abs=0.05)
+            # As the UAV machine grasps: magnet on above the brick, then down through the cone
+            # to 5 cm below the top face (UavMissionConfig.grasp_press): the plate stops on the
+            # face and rides up its compliant rods, so the descent ends there and the energised
+            # magnet takes the brick when the plate meets it.
             await call(b, f"{UAV}/grip", fm.Grip(on=True), fm.FlightResult)
+            assert holding(await truth(b), "uav_gripper") == ""  # nothing within reach up here
+            press = top - 0.05
+            r = await call(
+                b, f"{UAV}/descend_to", fm.DescendTo(north=n, east=e, altitude=press),
+                fm.FlightResult,
+            )  # fmt: skip
+            assert r.altitude == pytest.approx(press, abs=0.03)
             t1 = await truth(b)
             assert holding(t1, "uav_gripper") == target.id
             s = await fresh(state, t1)
@@ -403,3 +410,13 @@ def test_on_robot_needs_a_robot_and_a_known_service() -> None:
                 OnRobot(node, {"service": "tracker", "robot": "uav", "gate": "wide"})
 
     asyncio.run(go())
+
+
+def test_the_uav_plate_rides_up_its_rods_on_a_face_and_closes_the_switch_at_press() -> None:
+    from services.sim.actuators.contact import plate_lift
+
+    # over a brick's top face at 0.2 m (travel 0.12): the plate is pushed up once below it
+    assert plate_lift(0.2, 0.5, 0.12) == 0.0
+    assert plate_lift(0.2, 0.15, 0.12) == pytest.approx(0.05)
+    assert plate_lift(0.2, 0.0, 0.12) == pytest.approx(0.12)  # the rods bottom out
+    assert plate_lift(None, 0.0, 0.12) == 0.0  # open ground: nothing to press

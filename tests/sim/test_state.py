@@ -161,3 +161,30 @@ def test_unknown_robot_or_gripper_is_a_clear_error():
     with pytest.raises(SceneError, match="unknown gripper 'hand'"):
         w.set_magnet("hand", True)
     assert w.set_magnet("uav_gripper", True) is None  # nothing under the magnet
+
+
+def test_an_energised_magnet_takes_the_brick_it_is_brought_onto_not_one_it_passes_over():
+    w = uav_world()
+    rid = a_pile_brick(w)
+    b = w.scene.brick(rid)
+    top = b.pose @ np.array([0.0, 0.0, 0.1, 1.0])
+    yaw = yaw_of(b.pose)
+    # switched on a metre above the brick: nothing within reach
+    w.set_robot_pose("uav", pose(top[0], top[1], top[2] + 1.0 + 0.4, yaw))
+    assert w.set_magnet("uav_gripper", True) is None
+    assert w.set_robot_pose("uav", pose(top[0], top[1], top[2] + 0.2 + 0.4, yaw)) == []
+    assert b.status == "pile"
+    # down onto the face, the plate pushed 5 cm up its rods while the body goes on down: taken
+    # in the same move (tcp given with the pose), the brick where it lay
+    lift = 0.05
+    evs = w.set_robot_pose(
+        "uav",
+        pose(top[0], top[1], top[2] - lift + 0.4, yaw),
+        {"uav_gripper": pose(0, 0, -0.4 + lift)},
+    )
+    assert [(e.brick, e.what) for e in evs] == [(rid, "grasped")]
+    assert b.status == "held" and w.holders["uav_gripper"].brick == rid
+    np.testing.assert_allclose(b.pose[:3, 3], top[:3] - [0.0, 0.0, 0.1], atol=1e-9)
+    # once released (magnet off) it is not taken again by being near
+    w.set_magnet("uav_gripper", False)
+    assert w.step() == [] and w.holders["uav_gripper"].brick is None

@@ -1,5 +1,6 @@
 """Where a gripper plate meets a brick (pure): brick boxes from the ground truth, the highest
-top face under a point, and how far a straight plate path may go before it touches one."""
+top face under a point, how far a straight plate path may go before it touches one, and how
+far the UAV's compliant plate is pushed up its rods."""
 
 from __future__ import annotations
 
@@ -49,6 +50,15 @@ def top_under(bricks: list[BrickBox], xy: np.ndarray, skip: str = "") -> BrickBo
         if best is None or b.top > best.top:
             best = b
     return best
+
+
+def plate_lift(face: float | None, altitude: float, travel: float) -> float:
+    """How far the UAV's plate is pushed up its telescopic rods (0..`travel`, m) with the
+    vehicle's reference (the plate, rods extended) at `altitude` over a contact `face` (the
+    top face under it, or what a held brick's bottom rests on; None: nothing to press)."""
+    if face is None:
+        return 0.0
+    return min(max(face - altitude, 0.0), travel)
 
 
 def first_touch(bricks: list[BrickBox], p0: np.ndarray, p1: np.ndarray) -> tuple[float, str] | None:

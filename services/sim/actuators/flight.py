@@ -5,12 +5,17 @@ vehicle`: speed and acceleration limits, battery drain) on the node's clock.
 
 Frames: the world is x east, y north, z up; the autopilot's local frame is north, east,
 down around home, which is where the world has the UAV when the service starts (as a real
-autopilot takes home at power-on). The vehicle's reference point is the gripper plate; the
-body the world is told about is `gripper_offset` above it (the world's `uav_gripper_offset`).
-The plate comes to rest on whatever is under it (the ground, a brick's top face; with a
-brick held, that brick's bottom). The grasp switch reads closed while the world says the
-gripper holds a brick or while the plate is pushed onto a top face (resting on it with the
-setpoint below it).
+autopilot takes home at power-on). The vehicle's reference point is the gripper plate with
+its rods extended; the body the world is told about is `gripper_offset` above it (the
+world's `uav_gripper_offset`).
+
+The gripper is the paper's passive-compliance one, as the autopilot peer's
+(`drivers.mavlink.gripper`): the plate rides on telescopic rods, so on a brick's top face
+(or, holding a brick, on what that brick comes down on) the vehicle may go on down by
+`gripper_travel` while the plate is pushed up. The world is told how far (`plate_lift`), so
+its magnet sits on the face it is pressed onto; an energised magnet takes the brick there.
+The grasp switch closes once the plate is pushed up by `gripper_press`, and stays closed
+while the world says the gripper holds a brick.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from collections.abc import Callable
 import numpy as np
 
 from drivers.mavlink.driver import FlightCommandError, FlightState
+from drivers.mavlink.gripper import Gripper
 from drivers.mavlink.vehicle import Battery, Limits, Multicopter
 from runtime import ConfigError, Node, RemoteError, RpcTimeout
 from services.sim.geometry import pose, yaw_of
@@ -30,7 +36,7 @@ from services.uav_flight.geofence import Geofence
 from services.uav_flight.service import FlightService
 from services.vocab import BRICK_HEIGHT, BRICK_MASS
 
-from .contact import TOUCH, top_under
+from .contact import plate_lift, top_under
 from .hosted import on_robot
 from .world_link import WorldLink
 
@@ -48,6 +54,8 @@ class SimFlightConfig(FlightConfig, kw_only=True, forbid_unknown_fields=True):
     vel_xy: float = 2.0  # m/s, the autopilot's MPC_XY_VEL_MAX
     vel_up: float = 1.5
     vel_down: float = 1.0
+    gripper_travel: float = Gripper.travel  # m the plate can be pushed up its rods
+    gripper_press: float = Gripper.press  # m of push that closes the grasp switch
 
 
 class SimAutopilot:
@@ -70,6 +78,7 @@ class SimAutopilot:
         self.outside_fence = 0  # setpoints the "autopilot" ignored (second line of defence)
         self._setpoint: tuple[float, float, float, float] | None = None
         self._task = None
+        self.lift = 0.0  # m the plate is pushed up its rods
 
     # -- frames -----------------------------------------------------------------------------
     def body_world(self) -> np.ndarray:
@@ -171,7 +180,7 @@ class SimAutopilot:
 
     async def grip(self, on: bool) -> None:
         self.state.magnet = bool(on)
-        await self.world.set_uav(self.body_world(), gripper=bool(on))
+        await self.world.set_uav(self.body_world(), gripper=bool(on), plate_lift=self.lift)
         await self.world.refresh()
 
     # -- simulation -------------------------------------------------------------------------
@@ -183,7 +192,10 @@ class SimAutopilot:
         xy = self._plate_xy()
         under = top_under(self.world.bricks, xy, skip=held)
         ground = under.top if under is not None else 0.0
-        uav.floor = ground + (BRICK_HEIGHT if held else 0.0)
+        # what the plate is pressed onto: the top face under it or, holding a brick, what
+        # that brick comes down on (None: open ground, where the landing legs touch down)
+        face = ground + BRICK_HEIGHT if held else (under.top if under is not None else None)
+        uav.floor = ground if face is None else face - self.cfg.gripper_travel
         held_type = next((b.type for b in self.world.bricks if b.id == held), None)
         uav.payload_kg = BRICK_MASS[held_type] if held_type is not None else 0.0
         steps = math.ceil(dt / SUBSTEP) if dt > 0 else 0
@@ -205,19 +217,14 @@ class SimAutopilot:
         s.battery_voltage = float(uav.battery.voltage)
         s.battery_percent = float(100.0 * uav.battery.fraction)
         s.health_ok = True
-        # The plate is pushed against a top face: resting on it while asked to go lower.
-        pressed = (
-            under is not None
-            and uav.altitude - under.top <= TOUCH
-            and -uav.target[2] < under.top - TOUCH
-        )
-        s.grasp_switch = bool(held) or bool(pressed)
+        self.lift = plate_lift(face, uav.altitude, self.cfg.gripper_travel)
+        s.grasp_switch = bool(held) or self.lift >= self.cfg.gripper_press - 1e-9
 
     async def _loop(self) -> None:
         cfg = self.cfg
         last = self.clock.now()
         next_refresh = last
-        pushed: np.ndarray | None = None
+        pushed: tuple[np.ndarray, float] | None = None
         async for now in self.clock.every(1.0 / cfg.physics_hz):
             self._physics(now - last)
             last = now
@@ -225,9 +232,13 @@ class SimAutopilot:
                 # Pushed in the same tick as the state changed, before an RPC that waits on
                 # the state can answer: when the flight service says "there", so does the world.
                 here = self.body_world()
-                if pushed is None or np.abs(here - pushed).max() > 1e-4:
-                    await self.world.set_uav(here)
-                    pushed = here
+                if (
+                    pushed is None
+                    or np.abs(here - pushed[0]).max() > 1e-4
+                    or abs(self.lift - pushed[1]) > 1e-4
+                ):
+                    await self.world.set_uav(here, plate_lift=self.lift)
+                    pushed = here, self.lift
                 if now >= next_refresh:
                     next_refresh = now + cfg.refresh_period
                     await self.world.refresh()

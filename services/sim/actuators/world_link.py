@@ -81,9 +81,11 @@ class WorldLink:
         self.holders[holder] = reply.holding
         return reply
 
-    async def set_uav(self, T_world_body: np.ndarray, gripper: bool | None = None) -> m.WorldReply:
+    async def set_uav(
+        self, T_world_body: np.ndarray, gripper: bool | None = None, plate_lift: float = 0.0
+    ) -> m.WorldReply:
         self.robots["uav"] = T_world_body
-        req = m.SetUav(pose=m.to_pose(T_world_body), gripper=gripper)
+        req = m.SetUav(pose=m.to_pose(T_world_body), gripper=gripper, plate_lift=plate_lift)
         reply = await self._call(m.RPC_SET_UAV, req, m.WorldReply)
         self.holders["uav_gripper"] = reply.holding
         return reply
