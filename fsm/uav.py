@@ -20,7 +20,9 @@ from fsm import frames
 from fsm import interfaces as api
 from fsm.bricks import COLOUR, Status, pile_key
 from fsm.machine import MachineFailed, MissionMachine, Row
+from fsm.uav_wall import blueprint_slots
 from runtime import RemoteError, RpcTimeout
+from services.vocab import BRICK_HEIGHT
 
 GROUPS: dict[str, list[str]] = {
     "": ["idle", "done", "failed"],
@@ -95,6 +97,7 @@ TRANSITIONS: list[Row] = [
     ("abort", "*", "failed"),
 ]
 
+TOP = 0.5 * BRICK_HEIGHT  # m from a brick's centre up to its top face, where the plate meets it
 SEARCH_PATTERN = [(0, 0), (4, 0), (4, 4), (0, 4), (-4, 4), (-4, 0), (-4, -4), (0, -4), (4, -4)]
 
 
@@ -102,9 +105,9 @@ class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     # world ENU x, y, z, yaw of the autopilot's home: the flight service's north/east origin
     home: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     pile: list[float] = msgspec.field(default_factory=lambda: [15.0, -10.0])  # last known pile x, y
-    wall: list[float] = msgspec.field(
-        default_factory=lambda: [25.0, 15.0, 1.7, 0.0]
-    )  # segment 1 origin
+    # last known W: world x, y of its centre, the wall's height, the yaw of its axis (the pose
+    # UAV perception reports on perception/wall, with the height added)
+    wall: list[float] = msgspec.field(default_factory=lambda: [25.0, 15.0, 1.7, 0.0])
     blueprint: list[str] = msgspec.field(
         default_factory=lambda: [" ".join(["R", "R", "G", "B", "R", "G", "R"] * 3)] * 2
     )
@@ -122,19 +125,8 @@ class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
 
 
 def uav_slots(cfg: UavMissionConfig) -> list[dict[str, Any]]:
-    """Blueprint -> wall slots in build order (bottom layer first), poses relative to the wall."""
-    from services.vocab import BRICK_LENGTH, BrickType
-
-    out = []
-    for layer, line in enumerate(reversed(cfg.blueprint)):
-        tokens = line.split()
-        for seg in range(len(tokens) // 7):
-            x = 4.5 * seg + 0.2
-            for i, tok in enumerate(tokens[7 * seg : 7 * seg + 7]):
-                length = BRICK_LENGTH[BrickType(tok)]
-                pose = [round(x + length / 2, 3), 0.0, 0.1 + 0.2 * layer, 0.0]
-                x += length + 0.057
-                out.append({"slot": f"U:{seg}:{layer}:{i}", "type": tok, "rel": pose})
+    """Blueprint -> wall slots in build order (bottom layer first), poses in the W's frame."""
+    out = blueprint_slots(cfg.blueprint)
     return out[: cfg.bricks] if cfg.bricks else out
 
 
@@ -328,7 +320,7 @@ class UavMachine(MissionMachine):
         # machine must know what it holds before it flies anywhere
         n, e, alt, yaw = frames.enu_to_flight(
             self.cfg.home,
-            [b.pose[0], b.pose[1], b.pose[2] + 0.1 - self.cfg.grasp_press, b.pose[3]],
+            [b.pose[0], b.pose[1], b.pose[2] + TOP - self.cfg.grasp_press, b.pose[3]],
         )
         await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))  # fmt: skip
         return "touched"
@@ -380,7 +372,8 @@ class UavMachine(MissionMachine):
         return await self.goto(at_wall(self.ctx["wall"], self.slot_plan()["rel"], 1.5), "above")
 
     async def act_place(self) -> str:
-        n, e, alt, yaw = frames.enu_to_flight(self.cfg.home, at_wall(self.ctx["wall"], self.slot_plan()["rel"], 0.2))  # fmt: skip
+        # down until the brick sits in its slot: the plate on the brick's top face there
+        n, e, alt, yaw = frames.enu_to_flight(self.cfg.home, at_wall(self.ctx["wall"], self.slot_plan()["rel"], TOP))  # fmt: skip
         await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))
         await self.magnet(False)
         return "released"

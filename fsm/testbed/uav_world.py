@@ -20,6 +20,7 @@ from fsm import interfaces as api
 from fsm.bricks import pile_key
 from fsm.testbed.common import Faults, Unreachable, write_truth
 from runtime.messages import Time
+from services.vocab import BRICK_HEIGHT
 
 DEFAULT_RATES = {
     "grasp": 0.3,  # a descent ends without the grasp switch closing (the paper: 16.7 % success)
@@ -235,7 +236,7 @@ class UavWorld:
             for slot, pose in self.slots.items():
                 if (
                     frames.dist2(pose, self.pose) < 0.05
-                    and abs(pose[2] + 0.2 - self.pose[2]) < 0.05
+                    and abs(pose[2] + 0.5 * BRICK_HEIGHT - self.pose[2]) < 0.05
                 ):
                     if slot in self.wall:
                         self.placed_twice += 1
