@@ -68,6 +68,9 @@ class UavPerceptionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=Tr
     wall_prior: list[float] = msgspec.field(default_factory=lambda: [8.0, 12.0, 0.0])
     geofence: list[list[float]] = msgspec.field(default_factory=list)  # world xy polygon
     wall_hz: float = 2.0
+    # accepted wall estimates averaged into the published pose: the W does not move, and one
+    # view (e.g. from over a segment's far end) pins it down worse than a few together
+    wall_window: int = 10
     use_marker: bool = True
     log_every_s: float = 5.0
 
@@ -87,6 +90,13 @@ def camera_model(entry: CameraEntry) -> CameraModel | None:
     return CameraModel(
         entry.width, entry.height, entry.fx, entry.fy, entry.cx, entry.cy, tuple(entry.dist), mount
     )
+
+
+def mean_pose(poses: list[tuple[float, float, float]]) -> tuple[float, float, float]:
+    """The mean of (x, y, yaw) poses, the yaw as the direction of the summed unit vectors."""
+    p = np.asarray(poses, float)
+    yaw = float(np.arctan2(np.sin(p[:, 2]).sum(), np.cos(p[:, 2]).sum()))
+    return float(p[:, 0].mean()), float(p[:, 1].mean()), yaw
 
 
 def body_pose_at(history: list[tuple[float, np.ndarray]], t: float) -> np.ndarray | None:
@@ -146,7 +156,8 @@ class UavPerceptionService(Service):
         self.pipes = {n: BrickPipeline(m, params) for n, m in self.models.items()}
         self.geofence = np.asarray(config.geofence, float) if config.geofence else None
         self.wall_pose = tuple(float(v) for v in config.wall_prior)
-        self.depth: dict[str, np.ndarray] = {}
+        self.wall_seen: deque[tuple[float, float, float]] = deque(maxlen=max(1, config.wall_window))
+        self.depth: dict[str, tuple[float, np.ndarray]] = {}  # camera -> (stamp, latest depth)
         self.T_world_body: np.ndarray | None = None  # the latest
         self.poses: deque[tuple[float, np.ndarray]] = deque(maxlen=POSE_HISTORY)
         self.counts: Counter[str] = Counter()
@@ -198,7 +209,7 @@ class UavPerceptionService(Service):
                 self._count(f"{cam}:{why}")
                 self.depth.pop(cam, None)
             else:
-                self.depth[cam] = depth
+                self.depth[cam] = (msg.timestamp.to_seconds(), depth)
 
     async def _camera_loop(self, cam: str) -> None:
         async for msg in self.image_subs[cam]:
@@ -226,7 +237,7 @@ class UavPerceptionService(Service):
         T_wb = self.T_world_body if T_world_body is None else T_world_body
         T_wc = None if T_wb is None or model is None else T_wb @ model.T_body_cam
         up_cam = None if T_wc is None else T_wc[:3, :3].T @ np.array([0.0, 0.0, 1.0])
-        res = self.pipes[cam].process(rgb, self.depth.get(cam), up_cam)
+        res = self.pipes[cam].process(rgb, self.depth.get(cam, (0.0, None))[1], up_cam)
         out.reasons = dict(res.reasons)
         if res.skipped:
             out.skipped = res.skipped
@@ -266,14 +277,17 @@ class UavPerceptionService(Service):
                 self.wall_pub.put(msg)
 
     def wall_once(self) -> WallMsg | None:
-        """Localise the wall from the latest depth of every camera; None without a pose."""
-        T_wb = self.T_world_body
-        if T_wb is None:
+        """Localise the wall from the latest depth of every camera, each seen from the body
+        pose at its stamp (as the brick frames: the UAV flies on while a frame is on its way);
+        None without a pose."""
+        if self.T_world_body is None:
             return None
+        poses = list(self.poses)
         views, down = [], None
-        for cam, depth in list(self.depth.items()):
+        for cam, (stamp, depth) in list(self.depth.items()):
             model = self.models.get(cam)
-            if model is None or depth.shape != (model.height, model.width):
+            T_wb = body_pose_at(poses, stamp) if poses else self.T_world_body
+            if model is None or T_wb is None or depth.shape != (model.height, model.width):
                 continue
             view = DepthView(depth, model, T_wb @ model.T_body_cam)
             views.append(view)
@@ -282,7 +296,8 @@ class UavPerceptionService(Service):
         est = localise_wall(views, self.wall_pose, self.geofence, down=down)  # type: ignore[arg-type]
         msg = WallMsg(timestamp=Time.from_seconds(self.node.clock.now()), reasons=dict(est.reasons))
         if est.pose is not None:
-            self.wall_pose = est.pose
+            self.wall_seen.append(est.pose)
+            self.wall_pose = mean_pose(list(self.wall_seen))
             msg.found = True
         msg.x, msg.y, msg.yaw = self.wall_pose
         msg.segments = [

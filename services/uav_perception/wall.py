@@ -103,13 +103,15 @@ def localise_wall(
         if v.depth is None or v.depth.ndim != 2 or v.depth.size == 0:
             est.reasons["depth_missing"] += 1
             continue
-        clouds.append(view_points(v, lp.stride, lp.max_range))
+        clouds.append(view_points(v, lp.stride, lp.max_range, lp.min_range))
     if not clouds:
         est.reasons["no_depth"] += 1
         return est
+    gz = None
     if down is not None and down.depth is not None and down.depth.ndim == 2:
-        gz = ground_z(view_points(down, 2 * lp.stride, lp.max_range), lp.ground_bin)
-    else:
+        pts = view_points(down, 2 * lp.stride, lp.max_range, lp.min_range)
+        gz = ground_z(pts, lp.ground_bin)
+    if gz is None:  # no down view, or a carried brick fills it: the ground every view sees
         gz = ground_z(np.concatenate(clouds), lp.ground_bin)
     est.ground_z = gz
     if gz is None:

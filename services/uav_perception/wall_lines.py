@@ -27,6 +27,8 @@ class LineParams:
     band: tuple[float, float] = (1.0, 1.7)  # m above ground
     stride: int = 4  # use every stride-th depth pixel in each direction
     max_range: float = 15.0
+    # m: nearer returns are the UAV's own gripper and the brick hanging from it, not the scene
+    min_range: float = 1.0
     ground_bin: float = 0.05
     iterations: int = 150
     inlier_dist: float = 0.15  # D435 depth noise is ~6 cm (1 sigma) at 5 m
@@ -53,12 +55,15 @@ class Segment:
         return (self.b - self.a) / max(self.length, 1e-9)
 
 
-def view_points(view: DepthView, stride: int, max_range: float) -> np.ndarray:
-    """(N, 3) world points of a depth image, every `stride`-th pixel, holes dropped."""
+def view_points(
+    view: DepthView, stride: int, max_range: float, min_range: float = 0.1
+) -> np.ndarray:
+    """(N, 3) world points of a depth image, every `stride`-th pixel, holes and returns
+    nearer than `min_range` dropped."""
     d = view.depth[::stride, ::stride].astype(np.float64)
     cam = view.cam
     v, u = np.mgrid[0 : view.depth.shape[0] : stride, 0 : view.depth.shape[1] : stride]
-    ok = np.isfinite(d) & (d > 0.1) & (d < max_range)
+    ok = np.isfinite(d) & (d > min_range) & (d < max_range)
     z = d[ok]
     x = (u[ok] - cam.cx) / cam.fx * z
     y = (v[ok] - cam.cy) / cam.fy * z

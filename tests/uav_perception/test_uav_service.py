@@ -138,8 +138,14 @@ def test_wall_from_a_side_camera_depth_through_the_service_glue() -> None:
             svc = UavPerceptionService(node, cfg)
             assert svc.wall_once() is None  # no UAV pose yet: nothing to say
             mount = svc.models["camera_left"].T_body_cam
-            svc.T_world_body = T_world_cam @ np.linalg.inv(mount)
-            svc.depth["camera_left"] = depth
+            T_then = T_world_cam @ np.linalg.inv(mount)
+            # the frame was taken at t = 4; it arrives when the UAV is 3 m further on: the
+            # wall is seen from where the camera was, not from where the UAV is now
+            T_now = T_then.copy()
+            T_now[:3, 3] += (3.0, 0.0, 0.0)
+            svc.poses.extend([(4.0, T_then), (6.0, T_now)])
+            svc.T_world_body = T_now
+            svc.depth["camera_left"] = (4.0, depth)
             return svc.wall_once()
 
     msg = asyncio.run(main())
@@ -205,3 +211,13 @@ def test_the_body_pose_at_a_stamp_interpolates_and_clamps() -> None:
     assert body_pose_at(hist, 0.5)[0, 3] == 0.0  # before the history: the oldest
     assert body_pose_at(hist, 9.0)[0, 3] == 4.0  # after it: the latest
     assert body_pose_at(hist, 0.0)[0, 3] == 4.0  # no stamp: the latest
+
+
+def test_the_published_wall_pose_is_the_mean_of_the_accepted_estimates() -> None:
+    from services.uav_perception.service import mean_pose
+
+    # the yaw is averaged on the circle: either side of +-pi is pi, not 0
+    x, y, yaw = mean_pose([(1.0, 2.0, np.pi - 0.1), (3.0, 4.0, -np.pi + 0.1)])
+    assert (x, y) == (2.0, 3.0) and abs(abs(yaw) - np.pi) < 1e-9
+    x, y, yaw = mean_pose([(8.43, 12.3, -0.13), (8.57, 12.42, -0.15), (8.44, 12.33, -0.14)])
+    assert yaw == pytest.approx(-0.14) and x == pytest.approx(8.48)

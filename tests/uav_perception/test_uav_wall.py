@@ -89,3 +89,29 @@ def test_goal_is_projected_onto_the_detected_segment() -> None:
     seg = (np.array([0.0, 0.0]), np.array([4.0, 0.0]))
     assert np.allclose(project_goal(np.array([1.0, 0.3]), seg), [1.0, 0.0])
     assert np.allclose(project_goal(np.array([9.0, 1.0]), seg), [4.0, 0.0])
+
+
+def test_a_carried_brick_filling_the_down_view_does_not_hide_the_wall_from_the_side_views() -> None:
+    """Carrying a brick to the wall, the down camera sees little but the brick 0.3 m below it
+    (its depth once made the 'ground' 4.8 m up, so no point was in the wall's band); the side
+    cameras, 45 deg down, see the W."""
+    from services.sim.scenes import arena
+    from services.sim.sensors import mount_matrix
+
+    scene = arena(0)
+    T_body = pose(3.97, 11.5, 5.2, -0.924)  # 3 m over a first-layer slot of segment 1
+    held = next(b for b in scene.bricks if b.id.startswith("uav-R"))
+    held.pose, held.status = T_body @ pose(0.0, 0.0, -0.5), "held"
+    mounts = {"down": [0, 0, -0.1, np.pi, 0, 0], "left": [0, 0.1, -0.1, -0.75 * np.pi, 0, 0],
+              "right": [0, -0.1, -0.1, -0.75 * np.pi, 0, np.pi]}  # fmt: skip
+    views = {}
+    for name, m in mounts.items():
+        T = T_body @ mount_matrix(m, name)
+        views[name] = DepthView(render_rgbd(scene, T, K, 0)[1], CAM, T)
+    est = localise_wall(list(views.values()), ArenaLayout().uav_wall, scene.geofence,
+                        down=views["down"])  # fmt: skip
+    assert est.pose is not None, dict(est.reasons)
+    assert est.ground_z == pytest.approx(0.0, abs=0.15)
+    centre, yaw = _truth(scene.uav_wall_segments)
+    assert np.hypot(*(np.array(est.pose[:2]) - centre)) < 0.1
+    assert abs(fold(est.pose[2] - fold(yaw))) < np.radians(3.0)
