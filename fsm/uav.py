@@ -97,6 +97,7 @@ TRANSITIONS: list[Row] = [
     ("abort", "*", "failed"),
 ]
 
+HEIGHT_TOL = 0.1  # m between a track's height and the height a brick is looked for at
 TOP = 0.5 * BRICK_HEIGHT  # m from a brick's centre up to its top face, where the plate meets it
 SEARCH_PATTERN = [(0, 0), (4, 0), (4, 4), (0, 4), (-4, 4), (-4, 0), (-4, -4), (0, -4), (4, -4)]
 
@@ -143,6 +144,13 @@ def track_confidence(t: api.BrickTrackMsg) -> float:
     return round(1.0 / (1.0 + 10.0 * spread), 4)
 
 
+def track_at(tracks: list[dict[str, Any]], pose: Any, type_: str, tol: float = 0.15) -> bool:
+    """A track of this type at `pose`: within `tol` in the plane and at its height (a brick
+    that fell off the wall lies beside its slot, on the ground)."""
+    return any(t["type"] == type_ and frames.dist2(t["pose"], pose) < tol
+               and abs(t["pose"][2] - pose[2]) < HEIGHT_TOL for t in tracks)  # fmt: skip
+
+
 class UavMachine(MissionMachine):
     robot: ClassVar[str] = "uav"
     GROUPS = GROUPS
@@ -182,11 +190,6 @@ class UavMachine(MissionMachine):
             return None
         return [{"id": t.id, "type": t.type, "pose": [*t.position[:3], t.yaw],
                  "confidence": track_confidence(t)} for t in msg.tracks]  # fmt: skip
-
-    def track_at(
-        self, tracks: list[dict[str, Any]], pose: Any, type_: str, tol: float = 0.15
-    ) -> bool:
-        return any(t["type"] == type_ and frames.dist2(t["pose"], pose) < tol for t in tracks)
 
     async def goto(self, pose: list[float], ok: str) -> str:
         """Fly to a world (ENU) pose; low battery preempts whatever was next."""
@@ -312,7 +315,7 @@ class UavMachine(MissionMachine):
     async def act_descend(self) -> str:
         b = self.target_brick()
         tracks = await self.tracks()
-        if tracks is None or not self.track_at(tracks, b.pose, b.type):
+        if tracks is None or not track_at(tracks, b.pose, b.type):
             self.count("lost_track")  # the brick left the view: search again
             return "lost_track"
         await self.magnet(True)
@@ -384,7 +387,7 @@ class UavMachine(MissionMachine):
         tracks = await self.tracks()
         if tracks is None:
             return None
-        return self.track_at(tracks, at_wall(self.ctx["wall"], slot["rel"]), slot["type"])
+        return track_at(tracks, at_wall(self.ctx["wall"], slot["rel"]), slot["type"])
 
     async def act_verify_place(self) -> str:
         t = self.ctx["target"]

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from fsm.uav import UavMissionConfig, at_wall, uav_slots
+from fsm.uav import UavMissionConfig, at_wall, track_at, uav_slots
 from services.sim.geometry import yaw_of
 from services.sim.layout import uav_wall_polyline, uav_wall_slots
 from services.vocab import UAV_WALL_HEIGHT, BrickType
@@ -39,3 +39,12 @@ def test_the_machines_slots_in_the_seen_w_pose_are_the_worlds_slots(w_pose) -> N
     # bottom layer first, so nothing is built on air
     assert [s["rel"][2] for s in slots] == sorted(s["rel"][2] for s in slots)
     assert np.isclose(slots[0]["rel"][2], 0.1)
+
+
+def test_a_brick_beside_its_slot_on_the_ground_is_not_seen_on_the_wall() -> None:
+    slot = at_wall([8.0, 12.0, UAV_WALL_HEIGHT, 0.0], uav_slots(UavMissionConfig())[0]["rel"])
+    on_wall = {"id": 1, "type": "R", "pose": [slot[0] + 0.05, slot[1], slot[2] + 0.02, 0.0]}
+    fell = {"id": 2, "type": "R", "pose": [slot[0], slot[1] + 0.1, 0.1, 0.0]}
+    assert track_at([on_wall], slot, "R")
+    assert not track_at([fell], slot, "R")  # below it: it fell off (planar distance is 0.1 m)
+    assert not track_at([on_wall], slot, "G")
