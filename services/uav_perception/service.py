@@ -71,6 +71,9 @@ class UavPerceptionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=Tr
     # accepted wall estimates averaged into the published pose: the W does not move, and one
     # view (e.g. from over a segment's far end) pins it down worse than a few together
     wall_window: int = 10
+    # m/s: depth taken faster than this is left out of the wall: a pose stamped a little off
+    # (the clock and the link lag) moves the wall along the flight by speed x lag
+    wall_max_speed: float = 0.3
     use_marker: bool = True
     log_every_s: float = 5.0
 
@@ -121,6 +124,15 @@ def body_pose_at(history: list[tuple[float, np.ndarray]], t: float) -> np.ndarra
     T = (T0 if a < 0.5 else T1).copy()
     T[:3, 3] = (1.0 - a) * T0[:3, 3] + a * T1[:3, 3]
     return T
+
+
+def body_speed_at(history: list[tuple[float, np.ndarray]], t: float, span: float = 0.5) -> float:
+    """How fast the body moved (m/s) over the `span` s of history around time `t` (0 with
+    fewer than two poses there)."""
+    near = [(s, T[:3, 3]) for s, T in history if abs(s - t) <= 0.5 * span]
+    if len(near) < 2 or near[-1][0] <= near[0][0]:
+        return 0.0
+    return float(np.linalg.norm(near[-1][1] - near[0][1]) / (near[-1][0] - near[0][0]))
 
 
 def transform_matrix(tf: FrameTransform) -> np.ndarray:
@@ -283,11 +295,14 @@ class UavPerceptionService(Service):
         if self.T_world_body is None:
             return None
         poses = list(self.poses)
-        views, down = [], None
+        views, down, moving = [], None, 0
         for cam, (stamp, depth) in list(self.depth.items()):
             model = self.models.get(cam)
             T_wb = body_pose_at(poses, stamp) if poses else self.T_world_body
             if model is None or T_wb is None or depth.shape != (model.height, model.width):
+                continue
+            if body_speed_at(poses, stamp) > self.config.wall_max_speed:
+                moving += 1
                 continue
             view = DepthView(depth, model, T_wb @ model.T_body_cam)
             views.append(view)
@@ -295,6 +310,8 @@ class UavPerceptionService(Service):
                 down = view
         est = localise_wall(views, self.wall_pose, self.geofence, down=down)  # type: ignore[arg-type]
         msg = WallMsg(timestamp=Time.from_seconds(self.node.clock.now()), reasons=dict(est.reasons))
+        if moving:
+            msg.reasons["moving"] = moving
         if est.pose is not None:
             self.wall_seen.append(est.pose)
             self.wall_pose = mean_pose(list(self.wall_seen))

@@ -146,7 +146,15 @@ def test_wall_from_a_side_camera_depth_through_the_service_glue() -> None:
             svc.poses.extend([(4.0, T_then), (6.0, T_now)])
             svc.T_world_body = T_now
             svc.depth["camera_left"] = (4.0, depth)
-            return svc.wall_once()
+            at_rest = svc.wall_once()
+            # a frame taken at 2 m/s is left out: a pose stamped a little off moves the wall
+            T_before = T_then.copy()
+            T_before[:3, 3] -= (0.4, 0.0, 0.0)
+            svc.poses.clear()
+            svc.poses.extend([(3.8, T_before), (4.0, T_then), (6.0, T_now)])
+            moving = svc.wall_once()
+            assert not moving.found and moving.reasons.get("moving") == 1, moving.reasons
+            return at_rest
 
     msg = asyncio.run(main())
     pts = np.array([scene.uav_wall_segments[0][0]] + [b for _, b in scene.uav_wall_segments])
