@@ -93,6 +93,7 @@ FSM_STATE: Final = "fsm/state"  # both robots publish their machine here
 # ---- error kinds (the remote exception's class name) --------------------------------------
 PROTECTIVE_STOP: Final = "ProtectiveStop"  # drivers.ur.errors.ProtectiveStop
 GEOFENCE: Final = "SetpointRefused"  # services.uav_flight.safety.SetpointRefused
+NOT_REACHED: Final = "NotReached"  # services.uav_flight.service.NotReached
 
 # key -> (request type, reply type), per machine
 UGV_RPCS: Final[dict[str, tuple[type[Message], type[Message]]]] = {

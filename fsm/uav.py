@@ -120,6 +120,8 @@ class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     low_battery: float = 0.25  # fraction of a full battery
     pile_radius: float = 8.0  # m around the pile within which a track is a pile brick
     land_timeout: float = 60.0  # s from the land command to on the ground
+    wall_reads: int = 6  # wall messages one look reads before it gives up (2 Hz: 3 s)
+    verify_reads: int = 20  # tracker messages one look at a slot reads before it says no (~2 s)
     # m below the brick's top face the descent aims at: the passive-compliance gripper is
     # pressed onto the brick until its grasp switch closes, it does not stop at the face
     grasp_press: float = 0.05
@@ -354,12 +356,21 @@ class UavMachine(MissionMachine):
         return next(s for s in self.plan if s["slot"] == self.ctx["target"]["slot"])
 
     async def act_fly_to_wall(self) -> str:
+        """To the look pose over the W's centre: from there the cameras see all four segments
+        (over a segment's far end the wall's pose is pinned down worst, by centimetres that
+        its 6 m lever makes a miss of the slot); then the slot is approached from the pose."""
         self.ctx["mode"] = "transport"
-        ev = await self.goto(at_wall(self.ctx["wall"], self.slot_plan()["rel"], 3.0), "arrived")
+        look = at_wall(self.ctx["wall"], [0.0, 0.0, 0.0, self.slot_plan()["rel"][3]], 3.0)
+        ev = await self.goto(look, "arrived")
         return ev if self.ctx["grasped"] else "dropped"
 
     async def act_find_segment(self) -> str:
-        w = await self.link.next_message(api.WALL, api.WallMsg, timeout=2.0)
+        # just arrived: perception uses only frames taken at rest, so look for a while
+        w = None
+        for _ in range(max(1, self.cfg.wall_reads)):
+            w = await self.link.next_message(api.WALL, api.WallMsg, timeout=2.0)
+            if w is None or w.found:
+                break
         if w is None or not w.found:
             return self.looked("lost")
         self.ctx.update(wall=[w.x, w.y, self.cfg.wall[2], w.yaw], looks=0)
@@ -377,17 +388,31 @@ class UavMachine(MissionMachine):
     async def act_place(self) -> str:
         # down until the brick sits in its slot: the plate on the brick's top face there
         n, e, alt, yaw = frames.enu_to_flight(self.cfg.home, at_wall(self.ctx["wall"], self.slot_plan()["rel"], TOP))  # fmt: skip
-        await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))
+        try:
+            await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))  # fmt: skip
+        except RemoteError as exc:
+            if exc.kind != api.NOT_REACHED:
+                raise
+            # the brick came down on something above its slot (a brick placed off its own
+            # slot): let go there all the same; verify_place says whether it is in its slot
+            self.count("place_blocked")
         await self.magnet(False)
         return "released"
 
     async def slot_seen(self, slot: dict[str, Any]) -> bool | None:
         """Whether the tracker sees a brick of the slot's type on it; None if no tracks came.
-        (Nothing senses a wall slot directly; a brick on it is tracked like any other.)"""
-        tracks = await self.tracks()
-        if tracks is None:
-            return None
-        return track_at(tracks, at_wall(self.ctx["wall"], slot["rel"]), slot["type"])
+        (Nothing senses a wall slot directly; a brick on it is tracked like any other, and a
+        brick just let go takes the tracker a few frames: it looks at a few messages.)"""
+        pose = at_wall(self.ctx["wall"], slot["rel"])
+        seen: bool | None = None
+        for _ in range(max(1, self.cfg.verify_reads)):
+            tracks = await self.tracks()
+            if tracks is None:
+                break
+            seen = track_at(tracks, pose, slot["type"])
+            if seen:
+                break
+        return seen
 
     async def act_verify_place(self) -> str:
         t = self.ctx["target"]

@@ -32,6 +32,10 @@ class FailsafeActive(BrickworkError):
     """The link to the autopilot was lost; motion is refused until `clear_failsafe`."""
 
 
+class NotReached(BrickworkError):
+    """A motion did not reach its target in time (something in the way, wind, a slow link)."""
+
+
 class FlightService(Service):
     name = "uav_flight"
     Config = FlightConfig
@@ -229,7 +233,7 @@ class FlightService(Service):
         while not cond():
             self._motion_allowed()
             if clock.now() > deadline:
-                raise BrickworkError(f"flight: {what} not reached within {timeout:g} s")
+                raise NotReached(f"flight: {what} not reached within {timeout:g} s")
             await clock.sleep(0.02)
 
     async def _arm(self, _: Empty) -> FlightResult:

@@ -32,7 +32,7 @@ from services.planning.service import PlanningConfig, PlanningService
 from services.tracking.service import TrackerConfig, TrackerService
 from services.uav_flight.config import FlightConfig
 from services.uav_flight.safety import SetpointRefused
-from services.uav_flight.service import FlightService
+from services.uav_flight.service import FlightService, NotReached
 from services.uav_perception.service import UavPerceptionConfig
 from services.ugv_arm.service import ArmConfig, ArmService
 from services.ugv_base.service import BaseConfig, BaseService
@@ -209,6 +209,7 @@ def test_the_uav_table_is_what_the_flight_service_and_the_tracker_register() -> 
                     assert reg.topics[api.FLIGHT_TOPIC] is api.FlightState
                     assert reg.topics[api.TRACKS] is api.BrickTracks
                     assert api.GEOFENCE == SetpointRefused.__name__
+                    assert api.NOT_REACHED == NotReached.__name__
                     # the wall topic is the UAV perception's (its service needs the cameras)
                     assert UavPerceptionConfig().wall_key == api.WALL
                     assert TrackerConfig().tracks_key == api.TRACKS
