@@ -146,6 +146,14 @@ def track_confidence(t: api.BrickTrackMsg) -> float:
     return round(1.0 / (1.0 + 10.0 * spread), 4)
 
 
+def grasp_height(z: float, cfg: UavMissionConfig) -> float:
+    """Where the descent onto a brick whose centre is tracked at height `z` aims: `grasp_press`
+    below its top face. A tracked height is good to a few centimetres, and no brick lies
+    lower than on the ground (home's height): a brick seen sunk into it is taken as lying on
+    it, so the aim does not go below the ground (and the fence's floor) with the noise."""
+    return max(z, cfg.home[2] + TOP) + TOP - cfg.grasp_press
+
+
 def track_at(tracks: list[dict[str, Any]], pose: Any, type_: str, tol: float = 0.15) -> bool:
     """A track of this type at `pose`: within `tol` in the plane and at its height (a brick
     that fell off the wall lies beside its slot, on the ground)."""
@@ -325,7 +333,7 @@ class UavMachine(MissionMachine):
         # machine must know what it holds before it flies anywhere
         n, e, alt, yaw = frames.enu_to_flight(
             self.cfg.home,
-            [b.pose[0], b.pose[1], b.pose[2] + TOP - self.cfg.grasp_press, b.pose[3]],
+            [b.pose[0], b.pose[1], grasp_height(b.pose[2], self.cfg), b.pose[3]],
         )
         await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))  # fmt: skip
         return "touched"

@@ -48,3 +48,12 @@ def test_a_brick_beside_its_slot_on_the_ground_is_not_seen_on_the_wall() -> None
     assert track_at([on_wall], slot, "R")
     assert not track_at([fell], slot, "R")  # below it: it fell off (planar distance is 0.1 m)
     assert not track_at([on_wall], slot, "G")
+
+
+def test_a_brick_tracked_a_little_below_the_ground_is_grasped_as_lying_on_it() -> None:
+    from fsm.uav import grasp_height
+
+    cfg = UavMissionConfig(home=[14.0, -8.0, 0.0, 0.0])
+    assert grasp_height(0.1, cfg) == pytest.approx(0.15)  # 5 cm into the top face
+    assert grasp_height(0.04, cfg) == pytest.approx(0.15)  # not 0.09: below the fence floor
+    assert grasp_height(0.3, cfg) == pytest.approx(0.35)  # on another brick: as tracked
