@@ -20,7 +20,9 @@ from fsm import frames
 from fsm import interfaces as api
 from fsm.bricks import COLOUR, Status, pile_key
 from fsm.machine import MachineFailed, MissionMachine, Row
+from fsm.uav_wall import blueprint_slots
 from runtime import RemoteError, RpcTimeout
+from services.vocab import BRICK_HEIGHT
 
 GROUPS: dict[str, list[str]] = {
     "": ["idle", "done", "failed"],
@@ -95,6 +97,8 @@ TRANSITIONS: list[Row] = [
     ("abort", "*", "failed"),
 ]
 
+HEIGHT_TOL = 0.1  # m between a track's height and the height a brick is looked for at
+TOP = 0.5 * BRICK_HEIGHT  # m from a brick's centre up to its top face, where the plate meets it
 SEARCH_PATTERN = [(0, 0), (4, 0), (4, 4), (0, 4), (-4, 4), (-4, 0), (-4, -4), (0, -4), (4, -4)]
 
 
@@ -102,9 +106,9 @@ class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     # world ENU x, y, z, yaw of the autopilot's home: the flight service's north/east origin
     home: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     pile: list[float] = msgspec.field(default_factory=lambda: [15.0, -10.0])  # last known pile x, y
-    wall: list[float] = msgspec.field(
-        default_factory=lambda: [25.0, 15.0, 1.7, 0.0]
-    )  # segment 1 origin
+    # last known W: world x, y of its centre, the wall's height, the yaw of its axis (the pose
+    # UAV perception reports on perception/wall, with the height added)
+    wall: list[float] = msgspec.field(default_factory=lambda: [25.0, 15.0, 1.7, 0.0])
     blueprint: list[str] = msgspec.field(
         default_factory=lambda: [" ".join(["R", "R", "G", "B", "R", "G", "R"] * 3)] * 2
     )
@@ -116,25 +120,16 @@ class UavMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     low_battery: float = 0.25  # fraction of a full battery
     pile_radius: float = 8.0  # m around the pile within which a track is a pile brick
     land_timeout: float = 60.0  # s from the land command to on the ground
+    wall_reads: int = 6  # wall messages one look reads before it gives up (2 Hz: 3 s)
+    verify_reads: int = 20  # tracker messages one look at a slot reads before it says no (~2 s)
     # m below the brick's top face the descent aims at: the passive-compliance gripper is
     # pressed onto the brick until its grasp switch closes, it does not stop at the face
     grasp_press: float = 0.05
 
 
 def uav_slots(cfg: UavMissionConfig) -> list[dict[str, Any]]:
-    """Blueprint -> wall slots in build order (bottom layer first), poses relative to the wall."""
-    from services.vocab import BRICK_LENGTH, BrickType
-
-    out = []
-    for layer, line in enumerate(reversed(cfg.blueprint)):
-        tokens = line.split()
-        for seg in range(len(tokens) // 7):
-            x = 4.5 * seg + 0.2
-            for i, tok in enumerate(tokens[7 * seg : 7 * seg + 7]):
-                length = BRICK_LENGTH[BrickType(tok)]
-                pose = [round(x + length / 2, 3), 0.0, 0.1 + 0.2 * layer, 0.0]
-                x += length + 0.057
-                out.append({"slot": f"U:{seg}:{layer}:{i}", "type": tok, "rel": pose})
+    """Blueprint -> wall slots in build order (bottom layer first), poses in the W's frame."""
+    out = blueprint_slots(cfg.blueprint)
     return out[: cfg.bricks] if cfg.bricks else out
 
 
@@ -149,6 +144,21 @@ def track_confidence(t: api.BrickTrackMsg) -> float:
     cov = t.covariance
     spread = math.sqrt(max(cov[0], 0.0) + max(cov[5], 0.0)) if len(cov) >= 6 else 1.0
     return round(1.0 / (1.0 + 10.0 * spread), 4)
+
+
+def grasp_height(z: float, cfg: UavMissionConfig) -> float:
+    """Where the descent onto a brick whose centre is tracked at height `z` aims: `grasp_press`
+    below its top face. A tracked height is good to a few centimetres, and no brick lies
+    lower than on the ground (home's height): a brick seen sunk into it is taken as lying on
+    it, so the aim does not go below the ground (and the fence's floor) with the noise."""
+    return max(z, cfg.home[2] + TOP) + TOP - cfg.grasp_press
+
+
+def track_at(tracks: list[dict[str, Any]], pose: Any, type_: str, tol: float = 0.15) -> bool:
+    """A track of this type at `pose`: within `tol` in the plane and at its height (a brick
+    that fell off the wall lies beside its slot, on the ground)."""
+    return any(t["type"] == type_ and frames.dist2(t["pose"], pose) < tol
+               and abs(t["pose"][2] - pose[2]) < HEIGHT_TOL for t in tracks)  # fmt: skip
 
 
 class UavMachine(MissionMachine):
@@ -190,11 +200,6 @@ class UavMachine(MissionMachine):
             return None
         return [{"id": t.id, "type": t.type, "pose": [*t.position[:3], t.yaw],
                  "confidence": track_confidence(t)} for t in msg.tracks]  # fmt: skip
-
-    def track_at(
-        self, tracks: list[dict[str, Any]], pose: Any, type_: str, tol: float = 0.15
-    ) -> bool:
-        return any(t["type"] == type_ and frames.dist2(t["pose"], pose) < tol for t in tracks)
 
     async def goto(self, pose: list[float], ok: str) -> str:
         """Fly to a world (ENU) pose; low battery preempts whatever was next."""
@@ -320,7 +325,7 @@ class UavMachine(MissionMachine):
     async def act_descend(self) -> str:
         b = self.target_brick()
         tracks = await self.tracks()
-        if tracks is None or not self.track_at(tracks, b.pose, b.type):
+        if tracks is None or not track_at(tracks, b.pose, b.type):
             self.count("lost_track")  # the brick left the view: search again
             return "lost_track"
         await self.magnet(True)
@@ -328,7 +333,7 @@ class UavMachine(MissionMachine):
         # machine must know what it holds before it flies anywhere
         n, e, alt, yaw = frames.enu_to_flight(
             self.cfg.home,
-            [b.pose[0], b.pose[1], b.pose[2] + 0.1 - self.cfg.grasp_press, b.pose[3]],
+            [b.pose[0], b.pose[1], grasp_height(b.pose[2], self.cfg), b.pose[3]],
         )
         await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))  # fmt: skip
         return "touched"
@@ -359,12 +364,21 @@ class UavMachine(MissionMachine):
         return next(s for s in self.plan if s["slot"] == self.ctx["target"]["slot"])
 
     async def act_fly_to_wall(self) -> str:
+        """To the look pose over the W's centre: from there the cameras see all four segments
+        (over a segment's far end the wall's pose is pinned down worst, by centimetres that
+        its 6 m lever makes a miss of the slot); then the slot is approached from the pose."""
         self.ctx["mode"] = "transport"
-        ev = await self.goto(at_wall(self.ctx["wall"], self.slot_plan()["rel"], 3.0), "arrived")
+        look = at_wall(self.ctx["wall"], [0.0, 0.0, 0.0, self.slot_plan()["rel"][3]], 3.0)
+        ev = await self.goto(look, "arrived")
         return ev if self.ctx["grasped"] else "dropped"
 
     async def act_find_segment(self) -> str:
-        w = await self.link.next_message(api.WALL, api.WallMsg, timeout=2.0)
+        # just arrived: perception uses only frames taken at rest, so look for a while
+        w = None
+        for _ in range(max(1, self.cfg.wall_reads)):
+            w = await self.link.next_message(api.WALL, api.WallMsg, timeout=2.0)
+            if w is None or w.found:
+                break
         if w is None or not w.found:
             return self.looked("lost")
         self.ctx.update(wall=[w.x, w.y, self.cfg.wall[2], w.yaw], looks=0)
@@ -380,18 +394,33 @@ class UavMachine(MissionMachine):
         return await self.goto(at_wall(self.ctx["wall"], self.slot_plan()["rel"], 1.5), "above")
 
     async def act_place(self) -> str:
-        n, e, alt, yaw = frames.enu_to_flight(self.cfg.home, at_wall(self.ctx["wall"], self.slot_plan()["rel"], 0.2))  # fmt: skip
-        await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))
+        # down until the brick sits in its slot: the plate on the brick's top face there
+        n, e, alt, yaw = frames.enu_to_flight(self.cfg.home, at_wall(self.ctx["wall"], self.slot_plan()["rel"], TOP))  # fmt: skip
+        try:
+            await self.rpc(api.DESCEND_TO, api.DescendTo(north=n, east=e, altitude=alt, yaw_deg=yaw))  # fmt: skip
+        except RemoteError as exc:
+            if exc.kind != api.NOT_REACHED:
+                raise
+            # the brick came down on something above its slot (a brick placed off its own
+            # slot): let go there all the same; verify_place says whether it is in its slot
+            self.count("place_blocked")
         await self.magnet(False)
         return "released"
 
     async def slot_seen(self, slot: dict[str, Any]) -> bool | None:
         """Whether the tracker sees a brick of the slot's type on it; None if no tracks came.
-        (Nothing senses a wall slot directly; a brick on it is tracked like any other.)"""
-        tracks = await self.tracks()
-        if tracks is None:
-            return None
-        return self.track_at(tracks, at_wall(self.ctx["wall"], slot["rel"]), slot["type"])
+        (Nothing senses a wall slot directly; a brick on it is tracked like any other, and a
+        brick just let go takes the tracker a few frames: it looks at a few messages.)"""
+        pose = at_wall(self.ctx["wall"], slot["rel"])
+        seen: bool | None = None
+        for _ in range(max(1, self.cfg.verify_reads)):
+            tracks = await self.tracks()
+            if tracks is None:
+                break
+            seen = track_at(tracks, pose, slot["type"])
+            if seen:
+                break
+        return seen
 
     async def act_verify_place(self) -> str:
         t = self.ctx["target"]
