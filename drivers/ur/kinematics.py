@@ -154,9 +154,11 @@ def inverse(
 
 
 def _wrap_to_seed(q: Array, seed: Array) -> Array:
-    """Shift each joint by whole turns to the value nearest the seed, within the joint limits."""
+    """Shift each joint by whole turns to the value nearest the seed, within the joint limits
+    (a value past a limit takes the turn the other way: clipping it would move the TCP)."""
     out = seed + (q - seed + np.pi) % (2 * np.pi) - np.pi
-    return np.clip(out, -JOINT_LIMIT, JOINT_LIMIT)
+    out = np.where(out > JOINT_LIMIT, out - 2 * np.pi, out)
+    return np.where(out < -JOINT_LIMIT, out + 2 * np.pi, out)
 
 
 def within_limits(q: ArrayLike) -> bool:

@@ -16,8 +16,14 @@ class MoveL(Message):
 
 
 class MoveJ(Message):
+    """Joint-space move, to joint targets `q` or to a TCP `pose` (the service solves the IK:
+    the solution that moves the leading joint least). Give one of the two. The path is a
+    straight line in joint space, which is what transfers between far-apart poses need (a
+    straight TCP line between them may pass through the base column)."""
+
     __schema__ = "bw.ugv.arm.MoveJ"
-    q: list[float]  # rad, base to wrist 3
+    q: list[float] = []  # rad, base to wrist 3
+    pose: list[float] = []  # [x, y, z, rx, ry, rz], base frame, as MoveL's
     speed: float = 1.05  # rad/s of the leading joint
     accel: float = 1.4  # rad/s^2
 

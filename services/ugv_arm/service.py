@@ -3,7 +3,10 @@
 `bw/ugv/arm/rpc/move_l|move_j|stop|recover`, `bw/ugv/gripper/rpc/grip|release`, state on
 `bw/ugv/arm/state` and `bw/ugv/gripper/state`. Every request is checked (numbers, speed and
 acceleration limits, workspace, IK along the line) and refused with a clear error before
-anything moves. One motion at a time: a second move while one runs is refused, not queued.
+anything moves. A move_j to a TCP pose is solved here, with the IK the checks use, so the
+controller gets the joint target that was checked (ur-rtde's moveJ_IK would leave the choice
+of solution to the controller). One motion at a time: a second move while one runs is
+refused, not queued.
 """
 
 from __future__ import annotations
@@ -167,8 +170,16 @@ class ArmService(Service):
         c = self.config
         validate.in_range(req.speed, 0, c.max_joint_speed, "move_j: speed", "rad/s")
         validate.in_range(req.accel, 0, c.max_joint_accel, "move_j: accel", "rad/s^2")
-        validate.check_joints(req.q)
-        return await self._motion(self.driver.move_j(req.q, req.speed, req.accel, c.move_timeout))
+        if bool(req.q) == bool(req.pose):
+            raise ValueError("move_j: give joint targets q or a TCP pose, exactly one of them")
+        if req.q:
+            q = validate.check_joints(req.q)
+        else:
+            st = await self.driver.status()
+            q = validate.joints_for_pose(st.q, req.pose, c.tcp_offset, c.reach, c.min_z)
+        return await self._motion(
+            self.driver.move_j(q.tolist(), req.speed, req.accel, c.move_timeout)
+        )
 
     async def _motion(self, move) -> MoveResult:  # noqa: ANN001 - a driver coroutine
         if self._moving:

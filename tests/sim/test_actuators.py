@@ -189,17 +189,21 @@ def test_ugv_picks_a_pile_brick_into_storage_through_the_real_interfaces() -> No
             await call(b, f"{UGV}/arm/rpc/move_l", MoveL(pose=up, speed=0.5), MoveResult)
             lifted = brick(await truth(b), target.id).pose.position.z
             assert lifted == pytest.approx(target.pose.position.z + 0.3, abs=0.01)
-            # Swing round (base joint by pi) and over compartment 0's bin in reach.
+            # Swing round over compartment 0's bin in reach: a joint-space move to a TCP pose
+            # behind the arm (the straight TCP line there passes the base column).
+            bin_ab = inv(pose(*MOUNT)) @ np.array([-0.4, -0.3, 0.25 + 0.2 + 0.03, 1.0])
+            high = floats(bin_ab[0], bin_ab[1], bin_ab[2] + 0.5, *DOWN)
+            with pytest.raises(RemoteError, match="no joint solution on the line"):
+                await call(b, f"{UGV}/arm/rpc/move_l", MoveL(pose=high, speed=0.5), MoveResult)
+            r = await call(b, f"{UGV}/arm/rpc/move_j", MoveJ(pose=high, speed=2.0), MoveResult)
+            assert r.tcp_pose[:3] == pytest.approx(high[:3], abs=1e-3)
             arm = b.subscribe(f"{UGV}/arm/state", ArmState, maxsize=1)
-            q = (await arm.recv(timeout=5.0)).q
-            q[0] += math.pi if q[0] < 0 else -math.pi
-            await call(b, f"{UGV}/arm/rpc/move_j", MoveJ(q=q, speed=2.0), MoveResult)
+            assert (await arm.recv(timeout=5.0)).tcp_pose[:3] == pytest.approx(high[:3], abs=1e-3)
             s = await call(
                 b, f"{UGV}/storage/rpc/move_compartment", MoveCompartment(compartment=0, bin=2),
                 StorageState,
             )  # fmt: skip
             assert s.positions[0] == 2
-            bin_ab = inv(pose(*MOUNT)) @ np.array([-0.4, -0.3, 0.25 + 0.2 + 0.03, 1.0])
             over = floats(bin_ab[0], bin_ab[1], bin_ab[2], *DOWN)
             await call(b, f"{UGV}/arm/rpc/move_l", MoveL(pose=over, speed=0.5), MoveResult)
             g = await call(b, f"{UGV}/gripper/rpc/release", Release(), GripperState)
@@ -331,6 +335,8 @@ def test_bad_requests_get_the_real_services_error_kinds() -> None:
                 (f"{arm}/move_l", MoveL(pose=[0.6, 0.0, -0.6, *DOWN]), Unreachable.__name__),
                 (f"{arm}/move_j", MoveJ(q=[0.0, 0.0, 0.0, 0.0, 0.0, 7.0]), Unreachable.__name__),
                 (f"{arm}/move_j", MoveJ(q=[0.0] * 6, speed=9.0), "ValueError"),
+                (f"{arm}/move_j", MoveJ(), "ValueError"),  # neither joints nor a pose
+                (f"{arm}/move_j", MoveJ(pose=[2.5, 0.0, 0.3, *DOWN]), Unreachable.__name__),
                 (f"{arm}/stop", Stop(decel=-1.0), "ValueError"),
                 (f"{UGV}/gripper/rpc/grip", Grip(), UrError.__name__),  # nothing at the plate
                 (f"{base}/drive_to", DriveTo(pose=[1.0, float("nan"), 0.0]), "ValueError"),

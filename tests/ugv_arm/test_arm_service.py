@@ -45,6 +45,21 @@ def test_arm_and_gripper_rpcs_move_validate_and_recover():
                 st = await state.recv(timeout=3)
                 assert st.connected and len(st.q) == 6
 
+                # To a TCP pose on the other side of the base: no straight line gets there,
+                # a joint-space move does (and comes back).
+                ready = list(r.tcp_pose)
+                behind = [-ready[0], -ready[1], *ready[2:]]
+                with pytest.raises(RemoteError, match="no joint solution on the line"):
+                    await call("arm/rpc/move_l", MoveL(pose=behind), MoveResult)
+                r = await call("arm/rpc/move_j", MoveJ(pose=behind, speed=2.0), MoveResult)
+                assert np.allclose(r.tcp_pose[:3], behind[:3], atol=1e-3)
+                assert np.allclose(fake.control("state")["tcp_pose"][:3], behind[:3], atol=1e-3)
+                r = await call("arm/rpc/move_j", MoveJ(pose=ready, speed=2.0), MoveResult)
+                assert np.allclose(r.tcp_pose[:3], ready[:3], atol=1e-3)
+                with pytest.raises(RemoteError, match="exactly one") as info:
+                    await call("arm/rpc/move_j", MoveJ(q=READY_Q, pose=ready), MoveResult)
+                assert info.value.kind == "ValueError"
+
                 # Lower onto a brick top until the contact switch closes, grip, lift, release.
                 top = r.tcp_pose[2] - 0.05
                 fake.control("surfaces", boxes=[[-2, 2, -2, 2, top]])

@@ -51,3 +51,28 @@ def test_bad_numbers_and_limits_name_the_field():
         validate.in_range(5.0, 0, 1.0, "move_l: speed", "m/s")
     with pytest.raises(Unreachable, match=r"joint\(s\) \[2\]"):
         validate.check_joints([0, 0, 7.0, 0, 0, 0])
+
+
+def test_a_pose_behind_the_base_gets_the_joints_that_turn_the_base_and_keep_the_arm():
+    start = kin.forward(Q)
+    goal = start.copy()
+    goal[:2] = -start[:2]  # the line there is refused (above); the joint move is not
+    q = validate.joints_for_pose(Q, list(goal), None, 1.3, -0.4)
+    assert np.allclose(kin.forward(q)[:3], goal[:3], atol=1e-6)
+    assert abs(abs(q[0] - Q[0]) - np.pi) < 0.05  # the base turned half round...
+    assert np.max(np.abs(np.subtract(q[1:4], Q[1:4]))) < 0.1  # ...the arm kept its shape
+
+
+def test_a_joint_move_to_a_pose_checks_the_workspace_first():
+    with pytest.raises(Unreachable, match=r"move_j: pose is .* reach is 1.300 m"):
+        validate.joints_for_pose(Q, [1.6, 0.0, 0.3, 0.0, 3.14, 0.0], None, 1.3, -0.4)
+    with pytest.raises(Unreachable, match="move_j: z .* below the floor"):
+        validate.joints_for_pose(Q, [0.5, 0.0, -0.6, 0.0, 3.14, 0.0], None, 1.3, -0.4)
+
+
+def test_ik_near_a_joint_limit_turns_the_other_way_instead_of_clipping():
+    seed = np.array([0.0, -1.4, 1.5, -1.7, -1.57, 2 * np.pi - 0.1])
+    pose = kin.forward(np.array([0.0, -1.4, 1.5, -1.7, -1.57, 0.3]))  # wrist 3 at 2 pi + 0.3
+    q = kin.inverse(pose, seed)
+    assert kin.within_limits(q)
+    assert np.allclose(kin.forward(q)[:3], pose[:3], atol=1e-6)
