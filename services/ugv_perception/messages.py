@@ -27,6 +27,7 @@ class Align(Message):
     line_dir: list[float] = []  # the marker's front line (wall only), x, y
     refine_bricks: bool = True
     exclude: list[str] = []  # brick ids not to optimise (far away, not of interest)
+    since: float = 0.0  # use the clouds received from then on (a sweep's start); 0 = the window
 
 
 class BrickEstimate(msgspec.Struct, kw_only=True):
@@ -48,6 +49,7 @@ class AlignResult(Message):
 class DetectPile(Message):
     __schema__ = "bw.ugv.perception.DetectPileGuess"
     guess: list[float] = []  # optional x, y, yaw of the pile the world model expects
+    since: float = 0.0  # as Align's
 
 
 class PileResult(Message):
@@ -69,3 +71,22 @@ class MarkerResult(Message):
     reason: str = ""
     pose: list[float] = []  # x, y, z, yaw of the L's inner corner, x along the front line
     line_dir: list[float] = []
+
+
+class Capture(Message):
+    """Let `revolutions` clouds in from where the scanner stands now: the answer comes once
+    that many, received after the request and taken standing still, are kept (one stop of a
+    sweep: move the arm, capture, move on; then align with `since` = the sweep's start)."""
+
+    __schema__ = "bw.ugv.perception.Capture"
+    revolutions: int = 2
+    timeout: float = 5.0  # s (node clock)
+
+
+class CaptureResult(Message):
+    __schema__ = "bw.ugv.perception.CaptureResult"
+    found: bool  # that many clouds came in
+    reason: str = ""
+    clouds: int = 0  # kept since the request
+    points: int = 0
+    moving: int = 0  # clouds dropped since the request because the scanner moved

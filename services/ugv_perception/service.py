@@ -1,10 +1,15 @@
 """The UGV perception service: keeps the latest LiDAR sweep and camera projections, answers
-`perception/rpc/detect_pile`, `perception/rpc/detect_marker` and `perception/rpc/align`.
+`perception/rpc/detect_pile`, `perception/rpc/detect_marker`, `perception/rpc/align` and
+`perception/rpc/capture`.
 
 Clouds come from `lidar/points` (foxglove.PointCloud, x y z intensity ring time, in the
-sensor frame; the message's pose is the sensor pose in the arena frame). Images come from the
-wrist camera with its pose on a FrameTransform topic. The work runs in a thread; every failure
-becomes a "not found" answer with the reason, never an exception back to the caller.
+sensor frame; the message's pose is the sensor pose in the arena frame, or the identity when
+the pose comes on `lidar/pose`: then the cloud is paired with the pose at its stamp and kept
+only if the scanner stood still, see `sweep.py`). A sweep is the machine moving the arm from
+stop to stop, a `capture` at each, then `align` with `since` = the sweep's start. Images come
+from the wrist camera with its pose on a FrameTransform topic. The work runs in a thread;
+every failure becomes a "not found" answer with the reason, never an exception back to the
+caller.
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ from services.ugv_perception.messages import (
     Align,
     AlignResult,
     BrickEstimate,
+    Capture,
+    CaptureResult,
     DetectMarker,
     DetectPile,
     MarkerResult,
@@ -32,6 +39,7 @@ from services.ugv_perception.messages import (
 from services.ugv_perception.model import BrickGuess, Scan, WorldGuess, pose_xyyaw, yaw_of
 from services.ugv_perception.pile import PileParams, detect_pile
 from services.ugv_perception.pipeline import PipelineParams, perceive
+from services.ugv_perception.sweep import PoseHistory, StillParams
 from services.vocab import BrickType
 
 
@@ -43,6 +51,7 @@ class PerceptionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     sensor_pose_stream: str = "lidar/pose"
     sweep_seconds: float = 10.0  # clouds older than this are dropped
     max_clouds: int = 120
+    still_window: float = 0.3  # s the scanner must have stood still before a cloud's stamp
     intrinsics: list[float] = msgspec.field(default_factory=lambda: [910.0, 910.0, 640.0, 360.0])
     geofence: list[list[float]] = []  # search area polygon (x, y); empty = everywhere
     # intrinsics: fx fy cx cy of the wrist camera; pile_size: along / across the long axis
@@ -76,14 +85,20 @@ def _pose_of(position, orientation) -> np.ndarray:
     return T
 
 
+def cloud_pose(msg: PointCloud) -> np.ndarray | None:
+    """The sensor pose a cloud carries, or None if it is the identity (the pose stream says)."""
+    T = _pose_of(msg.pose.position, msg.pose.orientation)
+    return None if np.allclose(T, np.eye(4)) else T
+
+
 def cloud_to_scan(msg: PointCloud, T_sensor: np.ndarray | None = None) -> Scan:
     """A PointCloud in the sensor frame as a Scan in the arena frame: the message's pose is the
     sensor pose, unless it is the identity and `T_sensor` (from the pose stream) is known."""
     a = msg.to_array()
     pts = np.stack([a["x"], a["y"], a["z"]], 1).astype(np.float64)
-    T = _pose_of(msg.pose.position, msg.pose.orientation)
-    if T_sensor is not None and np.allclose(T, np.eye(4)):
-        T = T_sensor
+    T = cloud_pose(msg)
+    if T is None:
+        T = T_sensor if T_sensor is not None else np.eye(4)
     return Scan.from_sensor(pts, T)
 
 
@@ -138,7 +153,9 @@ class PerceptionService(Service):
         )
         self._marker = MarkerAccumulator(config.sweep_seconds)
         self._cam_pose: np.ndarray | None = None
-        self._sensor_pose: np.ndarray | None = None
+        self._sensor_poses = PoseHistory(span=max(2.0, 4 * config.still_window))
+        self._still = StillParams(window=config.still_window)
+        self._moving = 0  # clouds dropped because the scanner moved
         self._last_image = -np.inf
 
     async def setup(self) -> None:
@@ -158,6 +175,7 @@ class PerceptionService(Service):
         n.serve(n.key("perception/rpc/detect_pile"), DetectPile, self.detect_pile)
         n.serve(n.key("perception/rpc/detect_marker"), DetectMarker, self.detect_marker)
         n.serve(n.key("perception/rpc/align"), Align, self.align)
+        n.serve(n.key("perception/rpc/capture"), Capture, self.capture)
 
     async def run(self) -> None:
         async with asyncio.TaskGroup() as tg:
@@ -169,9 +187,29 @@ class PerceptionService(Service):
     async def _clouds_loop(self) -> None:
         async for msg in self._cloud_sub:
             try:
-                self._clouds.append((self.node.clock.now(), cloud_to_scan(msg, self._sensor_pose)))
+                self._add_cloud(msg)
             except (ValueError, KeyError) as exc:
                 self.node.log.warning(f"perception: dropped a bad cloud: {exc}")
+
+    def _add_cloud(self, msg: PointCloud) -> None:
+        """Keep a cloud with its sensor pose: its own, or the pose stream's at its stamp if the
+        scanner stood still then (a cloud taken in motion is counted and dropped)."""
+        stamp = msg.timestamp.to_seconds()
+        if stamp <= 0.0:
+            stamp = self.node.clock.now()
+        T = cloud_pose(msg)
+        if T is None and len(self._sensor_poses):
+            T = self._sensor_poses.still_at(stamp, self._still)
+            if T is None:
+                self._moving += 1
+                return
+        # the accumulation window and `since` go by arrival (a replayed or synthetic stream's
+        # stamps need not be on this clock); a cloud in flight when a sweep stop began was
+        # taken standing still, or the check above dropped it
+        self._clouds.append((self.node.clock.now(), cloud_to_scan(msg, T)))
+
+    def _since(self, t0: float) -> int:
+        return sum(1 for t, _ in self._clouds if t >= t0)
 
     async def _pose_loop(self) -> None:
         async for tf in self._pose_sub:
@@ -179,7 +217,8 @@ class PerceptionService(Service):
 
     async def _sensor_pose_loop(self) -> None:
         async for tf in self._sensor_sub:
-            self._sensor_pose = _pose_of(tf.translation, tf.rotation)
+            t = tf.timestamp.to_seconds() or self.node.clock.now()
+            self._sensor_poses.add(t, _pose_of(tf.translation, tf.rotation))
 
     async def _images_loop(self) -> None:
         fx, fy, cx, cy = self.cfg.intrinsics
@@ -198,12 +237,33 @@ class PerceptionService(Service):
             if det.found:
                 self._marker.add(now, det.ground_points)
 
-    def scan(self) -> Scan:
-        now = self.node.clock.now()
-        return Scan.concat([s for t, s in self._clouds if now - t <= self.cfg.sweep_seconds])
+    def scan(self, since: float = 0.0) -> Scan:
+        """The clouds received from `since` on, or (0) those of the last `sweep_seconds`."""
+        start = since if since > 0.0 else self.node.clock.now() - self.cfg.sweep_seconds
+        return Scan.concat([s for t, s in self._clouds if t >= start])
+
+    async def capture(self, req: Capture) -> CaptureResult:
+        if not 0 < req.revolutions <= self.cfg.max_clouds or not req.timeout > 0:
+            raise ValueError(
+                f"capture: revolutions must be 1..{self.cfg.max_clouds} and timeout > 0, "
+                f"got {req.revolutions}, {req.timeout}"
+            )
+        clock = self.node.clock
+        t0, moving0 = clock.now(), self._moving
+        while self._since(t0) < req.revolutions and clock.now() - t0 < req.timeout:
+            await clock.sleep(0.02)
+        new = [s for t, s in self._clouds if t >= t0]
+        moving = self._moving - moving0
+        found = len(new) >= req.revolutions
+        reason = "ok" if found else (
+            f"{len(new)} of {req.revolutions} clouds in {req.timeout:g} s"
+            + (f" ({moving} dropped: the scanner moved)" if moving else "")
+        )  # fmt: skip
+        return CaptureResult(found=found, reason=reason, clouds=len(new),
+                             points=sum(len(s.points) for s in new), moving=moving)  # fmt: skip
 
     async def detect_pile(self, req: DetectPile) -> PileResult:
-        scan = self.scan()
+        scan = self.scan(req.since)
         if len(scan.points) == 0:
             return PileResult(found=False, reason="no LiDAR cloud received yet")
         fence = np.array(self.cfg.geofence, float) if self.cfg.geofence else None
@@ -233,7 +293,7 @@ class PerceptionService(Service):
                             line_dir=[float(v) for v in res.line_dir[:2]])  # fmt: skip
 
     async def align(self, req: Align) -> AlignResult:
-        scan = self.scan()
+        scan = self.scan(req.since)
         if len(scan.points) == 0:
             return AlignResult(found=False, reason="no LiDAR cloud received yet")
         t0 = time.perf_counter()

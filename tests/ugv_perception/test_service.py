@@ -3,23 +3,28 @@
 from __future__ import annotations
 
 import asyncio
+import time
 
 import cv2
+import msgspec
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from runtime import RemoteError
 from runtime.foxglove import CompressedImage, FrameTransform, PointCloud
 from runtime.messages import Pose, Quaternion, Time, Vector3
 from runtime.testing import node_pair, running
 from services.sim.camera import Intrinsics, render_rgbd
-from services.sim.geometry import look_at
+from services.sim.geometry import frame_transform, look_at
 from services.sim.lidar import Vlp16Sim
 from services.sim.scenes import ugv_scan_pose, ugv_wall_scene
 from services.ugv_perception.messages import (
     Align,
     AlignResult,
     BrickGuessMsg,
+    Capture,
+    CaptureResult,
     DetectMarker,
     DetectPile,
     MarkerResult,
@@ -156,3 +161,77 @@ def test_marker_rpc_from_published_images():
     assert not none.found and "marker points" in none.reason
     assert res.found, res.reason
     assert np.linalg.norm(np.array(res.pose[:2]) - Tm[:2, 3]) < 0.03
+
+
+def test_a_sweep_keeps_the_clouds_taken_standing_still_and_aligns_on_them(small_pile):
+    """Clouds without a pose of their own are paired with lidar/pose at their stamp: while the
+    scanner moves they are dropped; `capture` answers once enough still ones came in; `align`
+    with `since` uses those."""
+    from .conftest import rot_x
+
+    scene, _, guess = small_pile
+    lidar = Vlp16Sim(scene, noise_sigma=0.03, seed=4)
+    T0 = ugv_scan_pose(scene, "pile")
+    stops = []
+    for tilt in (-20.0, 0.0, 20.0):
+        T = T0.copy()
+        T[:3, :3] = T0[:3, :3] @ rot_x(np.deg2rad(tilt))
+        stops.append((T, lidar.points(T)))
+    req = Align(target="pile", pose=xyzyaw(guess.pose),
+                bricks=[BrickGuessMsg(id=b.id, type=b.type.value, pose=xyzyaw(b.pose))
+                        for b in guess.bricks])  # fmt: skip
+
+    async def main():
+        async with node_pair() as (a, b):
+            cfg = PerceptionConfig(still_window=0.15)
+            async with running(PerceptionService, cfg, a):
+                await asyncio.sleep(0.3)
+                pose_pub = b.publisher(b.key("lidar/pose"), FrameTransform, block=True)
+                pts_pub = b.publisher(b.key("lidar/points"), PointCloud, block=True)
+
+                async def stream(T_of, points, seconds):
+                    """Poses at 50 Hz and a cloud (identity pose) every 0.1 s."""
+                    t_end, k = time.time() + seconds, 0
+                    while time.time() < t_end:
+                        now = time.time()
+                        tf = frame_transform(T_of(now), Time.from_seconds(now), "arena", "lidar")
+                        pose_pub.put(tf)
+                        if k % 5 == 4:
+                            pts_pub.put(cloud_msg(points, np.eye(4), now))
+                        k += 1
+                        await asyncio.sleep(0.02)
+
+                def call(key, msg, typ, timeout=30):
+                    return b.call(b.key(key), msg, typ, timeout=timeout)
+
+                # moving: the scanner slides 0.5 m/s along x, every cloud is dropped
+                T_first = stops[0][0]
+
+                def sliding(t, t0=time.time()):
+                    T = T_first.copy()
+                    T[0, 3] += 0.5 * (t - t0)
+                    return T
+
+                cap = asyncio.create_task(call("perception/rpc/capture", Capture(revolutions=2, timeout=1.0), CaptureResult))  # fmt: skip
+                await stream(sliding, stops[0][1], 1.2)
+                moving = await cap
+                since = time.time()
+                still = []
+                for T, points in stops:
+                    cap = asyncio.create_task(call("perception/rpc/capture", Capture(revolutions=3), CaptureResult))  # fmt: skip
+                    while not cap.done():
+                        await stream(lambda t, T=T: T, points, 0.2)
+                    still.append(await cap)
+                res = await call("perception/rpc/align", msgspec.structs.replace(req, since=since), AlignResult, 60)  # fmt: skip
+                with pytest.raises(RemoteError, match="revolutions must be") as info:
+                    await call("perception/rpc/capture", Capture(revolutions=0), CaptureResult)
+                assert info.value.kind == "ValueError"
+                return moving, still, res
+
+    moving, still, res = asyncio.run(main())
+    assert not moving.found and moving.clouds == 0 and moving.moving >= 3, moving
+    assert "the scanner moved" in moving.reason
+    # the first cloud after the jump to a stop still has the jump in its window
+    assert all(c.found and c.clouds >= 3 and c.moving <= 1 for c in still), still
+    assert res.found, res.reason
+    assert np.linalg.norm(np.array(res.pose[:2]) - scene.ugv_pile_pose[:2, 3]) < 0.05
