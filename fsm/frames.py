@@ -66,6 +66,31 @@ def rotvec_down(yaw: float) -> list[float]:
     return [math.pi * math.cos(yaw / 2), math.pi * math.sin(yaw / 2), 0.0]
 
 
+def rotvec_tilted(yaw: float, tilt: float) -> list[float]:
+    """The UR rotation vector of R = Rz(yaw) Ry(tilt): the tool's z leans `tilt` from the
+    vertical towards `yaw` (the wrist scanner's spin axis, leaning towards what it scans)."""
+    cy, sy, ct, st = math.cos(yaw), math.sin(yaw), math.cos(tilt), math.sin(tilt)
+    r = [[cy * ct, -sy, cy * st], [sy * ct, cy, sy * st], [-st, 0.0, ct]]
+    angle = math.acos(max(-1.0, min(1.0, (r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0)))
+    if angle < 1e-9:
+        return [0.0, 0.0, 0.0]
+    k = angle / (2.0 * math.sin(angle))  # angle < pi here: the tilt stays below a half turn
+    return [k * (r[2][1] - r[1][2]), k * (r[0][2] - r[2][0]), k * (r[1][0] - r[0][1])]
+
+
+def scan_poses(radius: float, height: float, yaws_deg: Vec, tilts_deg: Vec) -> list[list[float]]:
+    """TCP poses (arm base frame) of a scan sweep: the wrist at `radius` from the base axis
+    and `height` over the arm base, turned to each yaw and leaning by each tilt, in an order
+    that moves the arm least (the yaws back and forth, one tilt after the other)."""
+    out = []
+    for i, tilt in enumerate(tilts_deg):
+        for yaw in yaws_deg if i % 2 == 0 else list(reversed(yaws_deg)):
+            a = math.radians(yaw)
+            out.append([round(radius * math.cos(a), 4), round(radius * math.sin(a), 4), height,
+                        *(round(v, 5) for v in rotvec_tilted(a, math.radians(tilt)))])  # fmt: skip
+    return out
+
+
 def yaw_of_rotvec_down(rv: Vec) -> float:
     """The yaw of a pointing-down rotation vector (the inverse of `rotvec_down`)."""
     return wrap(2 * math.atan2(rv[1], rv[0]))

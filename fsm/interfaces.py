@@ -26,6 +26,7 @@ from services.ugv_arm.messages import (
     ArmState,
     Grip,
     GripperState,
+    MoveJ,
     MoveL,
     MoveResult,
     Recover,
@@ -39,6 +40,8 @@ from services.ugv_perception.messages import (
     AlignResult,
     BrickEstimate,
     BrickGuessMsg,
+    Capture,
+    CaptureResult,
     DetectMarker,
     DetectPile,
     MarkerResult,
@@ -49,9 +52,9 @@ from services.ugv_storage.messages import MoveCompartment, StorageState
 
 __all__ = [
     "Align", "AlignResult", "ArmState", "BaseEmpty", "BaseState", "BrickEstimate",
-    "BrickGuessMsg", "BrickTrackMsg", "BrickTracks", "DescendTo", "DetectMarker", "DetectPile",
+    "BrickGuessMsg", "Capture", "CaptureResult", "BrickTrackMsg", "BrickTracks", "DescendTo", "DetectMarker", "DetectPile",
     "DriveTo", "FlightEmpty", "FlightResult", "FlightState", "Goto", "Grip", "GripperState",
-    "MachineState", "MagnetGrip", "MarkerResult", "MoveCompartment", "MoveL", "MoveResult",
+    "MachineState", "MagnetGrip", "MarkerResult", "MoveCompartment", "MoveJ", "MoveL", "MoveResult",
     "PileResult", "PlanReply", "PlanRequest", "Recover", "Release", "StorageEmpty",
     "StorageState", "Stop", "Takeoff", "WallMsg",
 ]  # fmt: skip
@@ -63,6 +66,7 @@ BASE_STATE: Final = "base/rpc/state"
 MOVE_COMPARTMENT: Final = "storage/rpc/move_compartment"
 STORAGE_STATE: Final = "storage/rpc/state"
 MOVE_L: Final = "arm/rpc/move_l"
+MOVE_J: Final = "arm/rpc/move_j"  # joint space, to a TCP pose: transfers between far poses
 ARM_STOP: Final = "arm/rpc/stop"
 ARM_RECOVER: Final = "arm/rpc/recover"
 GRIP: Final = "gripper/rpc/grip"
@@ -70,6 +74,7 @@ RELEASE: Final = "gripper/rpc/release"
 DETECT_PILE: Final = "perception/rpc/detect_pile"
 DETECT_MARKER: Final = "perception/rpc/detect_marker"
 ALIGN: Final = "perception/rpc/align"
+CAPTURE: Final = "perception/rpc/capture"  # one stop of a scan sweep
 PLAN: Final = "planning/rpc/plan"
 # topics
 GRIPPER_TOPIC: Final = "gripper/state"  # the contact switch
@@ -102,6 +107,7 @@ UGV_RPCS: Final[dict[str, tuple[type[Message], type[Message]]]] = {
     MOVE_COMPARTMENT: (MoveCompartment, StorageState),
     STORAGE_STATE: (StorageEmpty, StorageState),
     MOVE_L: (MoveL, MoveResult),
+    MOVE_J: (MoveJ, MoveResult),
     ARM_STOP: (Stop, ArmState),
     ARM_RECOVER: (Recover, ArmState),
     GRIP: (Grip, GripperState),
@@ -109,6 +115,7 @@ UGV_RPCS: Final[dict[str, tuple[type[Message], type[Message]]]] = {
     DETECT_PILE: (DetectPile, PileResult),
     DETECT_MARKER: (DetectMarker, MarkerResult),
     ALIGN: (Align, AlignResult),
+    CAPTURE: (Capture, CaptureResult),
     PLAN: (PlanRequest, PlanReply),
 }
 UGV_TOPICS: Final[dict[str, type[Message]]] = {

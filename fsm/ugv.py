@@ -26,7 +26,7 @@ GROUPS: dict[str, list[str]] = {
     "": ["idle", "done", "failed"],
     "planning": ["plan"],
     "locomotion": ["drive_to_pile", "drive_to_stand", "drive_to_start"],
-    "perception": ["detect_pile", "align_pile", "detect_marker", "align_wall"],
+    "perception": ["scan_pile", "detect_pile", "align_pile", "detect_marker", "align_wall"],
     "manipulation": [
         "select_brick",
         "approach",
@@ -61,15 +61,16 @@ ST = "storage."
 TRANSITIONS: list[Row] = [
     ("start", "idle", P + "plan"),
     ("planned", P + "plan", L + "drive_to_pile"),
-    # collect: perceive the pile once, then pick bricks from where the base stands
-    ("arrived", L + "drive_to_pile", S + "detect_pile"),
+    # collect: sweep the wrist scanner over the pile, find and align it, pick what is seen
+    ("arrived", L + "drive_to_pile", S + "scan_pile"),
+    ("scanned", S + "scan_pile", S + "detect_pile"),
     ("detected", S + "detect_pile", S + "align_pile"),
-    ("nothing", S + "detect_pile", S + "detect_pile"),
+    ("nothing", S + "detect_pile", S + "scan_pile"),
     ("aligned", S + "align_pile", M + "select_brick"),
-    ("nothing", S + "align_pile", S + "detect_pile"),
+    ("nothing", S + "align_pile", S + "scan_pile"),
     ("target", M + "select_brick", M + "approach"),
     ("holding", M + "select_brick", M + "lift"),
-    ("reperceive", M + "select_brick", S + "detect_pile"),
+    ("reperceive", M + "select_brick", S + "scan_pile"),
     ("collected", M + "select_brick", L + "drive_to_stand"),
     ("above", M + "approach", M + "descend"),
     ("contact", M + "descend", M + "grip"),
@@ -139,6 +140,13 @@ class UgvMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     # the robot
     odom_origin: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0])  # arena
     arm_mount: list[float] = msgspec.field(default_factory=lambda: [0.35, 0.0, 0.45, 0.0])
+    # the stops of the pile scan (TCP poses, arm base frame): the wrist 0.9 m out and 1 m up,
+    # turned across the pile in front, the scanner's spin axis leaning towards it by 25 deg
+    # (far rows), 45 and 65 deg (near rows), a few revolutions at each stop
+    scan_poses: list[list[float]] = msgspec.field(
+        default_factory=lambda: frames.scan_poses(0.9, 1.0, [-50, -25, 0, 25, 50], [25, 45, 65])
+    )
+    scan_revolutions: int = 2
     # floor of the bin each compartment's belt brings into reach, arm base frame x, y, z
     storage_bins: list[list[float]] = msgspec.field(
         default_factory=lambda: [[-0.45, -0.35, -0.2], [-0.45, 0.0, -0.2], [-0.45, 0.35, -0.2]]
@@ -153,6 +161,8 @@ class UgvMissionConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
 H = BRICK_HEIGHT
 ABOVE = 0.3  # m above a brick's top for approaches and lifts
 CLEAR = 1.2  # m above a bin's floor: over the storage, clear of every stack
+DROP = 0.005  # m a stored brick is released above the stack it goes on
+LIFT_XY = 0.05  # m: a plate this close to over the held brick's pile pose lifts from there
 
 
 def reached(r: api.MoveResult, target: list[float], tol: float = 0.01) -> bool:
@@ -173,7 +183,7 @@ class UgvMachine(MissionMachine):
 
     def initial_ctx(self) -> dict[str, Any]:
         return {"seg": 0, "mode": "plan", "plan": None, "stand": 0, "target": None,
-                "verify": None, "seen": [], "looks": 0, "marker": None, "pile": None,
+                "verify": None, "seen": [], "looks": 0, "marker": None, "pile": None, "since": 0.0,
                 "base": list(self.cfg.start), "counters": {}}  # fmt: skip
 
     def fault_event(self, state: str, exc: RemoteError) -> str | None:
@@ -185,6 +195,13 @@ class UgvMachine(MissionMachine):
     # ---- helpers -------------------------------------------------------------------------
     async def rpc(self, key: str, req: msgspec.Struct) -> Any:
         return await self.link.call(key, req, api.UGV_RPCS[key][1])
+
+    async def arm_tcp(self) -> list[float]:
+        """Where the TCP is now (arm base frame), from a sample of the arm's state topic."""
+        st = await self.link.next_message(api.ARM_TOPIC, api.ArmState, timeout=2.0)
+        if st is None or len(st.tcp_pose) != 6:
+            raise RpcTimeout(api.ARM_TOPIC, 2.0)
+        return list(st.tcp_pose)
 
     async def contact_closed(self) -> bool:
         """The gripper's contact switch, from a sample of its state topic newer than this call."""
@@ -206,10 +223,17 @@ class UgvMachine(MissionMachine):
     ) -> api.MoveResult:
         return await self.rpc(api.MOVE_L, api.MoveL(pose=tcp, speed=speed, until_contact=until_contact))  # fmt: skip
 
-    async def move_over(self, arena_pose: list[float] | tuple[float, ...], dz: float, **kw: Any) -> tuple[api.MoveResult, list[float]]:  # fmt: skip
-        """Move the gripper plate onto the top of the brick at `arena_pose`, `dz` above it."""
+    async def transfer(self, tcp: list[float], *, speed: float = 1.0) -> api.MoveResult:
+        """A joint-space move to a TCP pose far from here (pile, bins, wall, scan stops): a
+        straight TCP line between them may have no joint solution near the base axis."""
+        return await self.rpc(api.MOVE_J, api.MoveJ(pose=tcp, speed=speed))
+
+    async def move_over(self, arena_pose: list[float] | tuple[float, ...], dz: float, *, transfer: bool = False,
+                        **kw: Any) -> tuple[api.MoveResult, list[float]]:  # fmt: skip
+        """Move the gripper plate onto the top of the brick at `arena_pose`, `dz` above it (in
+        joint space with `transfer`, from somewhere far)."""
         tcp = frames.tcp_pose(self.arm(), list(arena_pose), H / 2 + dz)
-        return await self.move(tcp, **kw), tcp
+        return (await self.transfer(tcp) if transfer else await self.move(tcp, **kw)), tcp
 
     def bin_tcp(self, bin_: int, z: float) -> list[float]:
         """Over the bin (in reach), `z` above its floor, in the arm base frame."""
@@ -259,7 +283,7 @@ class UgvMachine(MissionMachine):
         sensor looks into the bins; the stack's height is where the plate meets it)."""
         await self.rpc(api.MOVE_COMPARTMENT, api.MoveCompartment(compartment=bin_ // BINS_PER_COMPARTMENT,
                                                                  bin=bin_ % BINS_PER_COMPARTMENT))  # fmt: skip
-        await self.move(self.bin_tcp(bin_, CLEAR))
+        await self.transfer(self.bin_tcp(bin_, CLEAR))
         r = await self.move(self.bin_tcp(bin_, 0.05), speed=0.05, until_contact=True)
         floor = self.cfg.storage_bins[bin_ // BINS_PER_COMPARTMENT][2]
         n = round((r.tcp_pose[2] - floor) / H) if r.contact else 0
@@ -292,10 +316,23 @@ class UgvMachine(MissionMachine):
         return "arrived"
 
     # ---- perception ----------------------------------------------------------------------
+    async def act_scan_pile(self) -> str:
+        """Sweep the wrist scanner over the pile (paper: the arm moves the LiDAR for a dense
+        scan): stop at each scan pose and let the perception take a few revolutions there;
+        the detection and alignment then use every cloud since the sweep began."""
+        since = self.link.now()
+        for tcp in self.cfg.scan_poses:
+            await self.transfer(tcp)
+            c = await self.rpc(api.CAPTURE, api.Capture(revolutions=self.cfg.scan_revolutions))
+            if not c.found:
+                self.log.warning(f"ugv: scan stop {tcp[:3]}: {c.reason}")
+        self.ctx["since"] = since
+        return "scanned"
+
     async def act_detect_pile(self) -> str:
         p = self.ctx["pile"]
         guess = [p[0], p[1], p[3]] if p else list(self.cfg.pile)
-        res = await self.rpc(api.DETECT_PILE, api.DetectPile(guess=guess))
+        res = await self.rpc(api.DETECT_PILE, api.DetectPile(guess=guess, since=self.ctx.get("since", 0.0)))  # fmt: skip
         if not res.found:
             return self.give_up_or("nothing")
         self.ctx["pile"] = list(res.pose)
@@ -306,8 +343,8 @@ class UgvMachine(MissionMachine):
         v = self.ctx["verify"]
         ask = [n for n in self.layout if n["id"] not in by_key or by_key[n["id"]].status == Status.IN_PILE
                or (v is not None and v["where"] == "pile" and by_key[n["id"]].id == v["brick"])]  # fmt: skip
-        res = await self.rpc(api.ALIGN, api.Align(target="pile", pose=self.ctx["pile"], bricks=[
-            api.BrickGuessMsg(id=n["id"], type=n["type"], pose=n["rel"]) for n in ask]))  # fmt: skip
+        res = await self.rpc(api.ALIGN, api.Align(target="pile", pose=self.ctx["pile"], since=self.ctx.get("since", 0.0),
+            bricks=[api.BrickGuessMsg(id=n["id"], type=n["type"], pose=n["rel"]) for n in ask]))  # fmt: skip
         if not res.found:
             return self.give_up_or("nothing")
         self.ctx["pile"] = list(res.pose)
@@ -404,7 +441,7 @@ class UgvMachine(MissionMachine):
         here = frames.compose2(self.cfg.odom_origin, self.ctx["base"])
         if frames.dist2(here, stand) > 0.03 or abs(frames.wrap(here[2] - stand[2])) > 0.03:
             await self.drive(stand)
-        await self.move_over(b.pose, ABOVE)
+        await self.move_over(b.pose, ABOVE, transfer=True)
         return "above"
 
     async def act_descend(self) -> str:
@@ -423,21 +460,31 @@ class UgvMachine(MissionMachine):
         return "held"
 
     async def act_lift(self) -> str:
+        """Lift the held brick clear, straight up: over the pile after a grip, or from wherever
+        a protective stop or a restart left the plate (a far move with a brick would be a
+        guess at what is in the way; the storage transfer starts from up there)."""
         b = self.bricks[self.ctx["target"]["brick"]]
-        await self.move_over(b.pose, ABOVE)
+        above = frames.tcp_pose(self.arm(), list(b.pose), H / 2 + ABOVE)
+        tcp = await self.arm_tcp()
+        if frames.dist2(tcp, above) <= LIFT_XY:
+            await self.move(above)
+        else:
+            await self.move([*tcp[:2], max(tcp[2] + LIFT_XY, above[2]), *tcp[3:]])
         return "lifted"
 
     async def act_move_compartment(self) -> str:
         bin_ = self.ctx["target"]["bin"]
         await self.rpc(api.MOVE_COMPARTMENT, api.MoveCompartment(compartment=bin_ // BINS_PER_COMPARTMENT,
                                                                  bin=bin_ % BINS_PER_COMPARTMENT))  # fmt: skip
-        await self.move(self.bin_tcp(bin_, CLEAR))
+        await self.transfer(self.bin_tcp(bin_, CLEAR))
         return "moved"
 
     async def act_store(self) -> str:
         bin_ = self.ctx["target"]["bin"]
-        # the held brick's top when it rests on the stack
-        await self.move(self.bin_tcp(bin_, H * (len(self.in_bin(bin_)) + 1)), speed=0.1)
+        # the held brick's top just over the stack (it drops the gap when released): the
+        # switch stays closed while a brick is held, so it cannot say where the stack begins,
+        # and the arm protective-stops when what it holds meets the stack on the way down
+        await self.move(self.bin_tcp(bin_, H * (len(self.in_bin(bin_)) + 1) + DROP), speed=0.1)
         return "over_bin"
 
     async def act_release_in_bin(self) -> str:
@@ -510,7 +557,7 @@ class UgvMachine(MissionMachine):
 
     async def act_place(self) -> str:
         slot = self.ctx["target"]["slot"]
-        await self.move_over(self.slot_pose(slot), ABOVE)
+        await self.move_over(self.slot_pose(slot), ABOVE, transfer=True)
         r, tcp = await self.move_over(self.slot_pose(slot), 0.0, speed=0.1)
         return "at_slot" if reached(r, tcp) else "blocked"
 

@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from drivers.ur import kinematics as kin
 from fsm import frames
 from fsm import interfaces as api
 from fsm.layout import BINS_PER_COMPARTMENT, PileRow, pile_layout, segment_plan
@@ -77,7 +78,7 @@ class UgvWorld:
         self.magnet = False
         self.held: str | None = None
         self.pstop = False
-        self.n = {"moves": 0, "looks": 0, "places": 0, "grips": 0}
+        self.n = {"moves": 0, "looks": 0, "places": 0, "grips": 0, "captures": 0}
         self.attempts: dict[str, int] = {}
         self.placed_twice = 0
         self.save()
@@ -108,8 +109,9 @@ class UgvWorld:
 
     def handlers(self) -> dict[str, Any]:
         return {api.DETECT_PILE: self.detect_pile, api.DETECT_MARKER: self.detect_marker,
-                api.ALIGN: self.align, api.MOVE_L: self.move_l, api.ARM_STOP: self.arm_stop,
-                api.ARM_RECOVER: self.recover, api.GRIP: self.grip, api.RELEASE: self.release,
+                api.ALIGN: self.align, api.CAPTURE: self.capture, api.MOVE_L: self.move_l,
+                api.MOVE_J: self.move_j, api.ARM_STOP: self.arm_stop, api.ARM_RECOVER: self.recover,
+                api.GRIP: self.grip, api.RELEASE: self.release,
                 api.MOVE_COMPARTMENT: self.move_compartment, api.STORAGE_STATE: self.storage_rpc,
                 api.DRIVE_TO: self.drive_to, api.BASE_STOP: self.base_stop,
                 api.BASE_STATE: self.base_rpc, api.PLAN: self.plan}  # fmt: skip
@@ -168,6 +170,13 @@ class UgvWorld:
         m = self.marker_pose
         return api.MarkerResult(found=True, reason="ok", pose=list(m), line_dir=[math.cos(m[3]), math.sin(m[3])])  # fmt: skip
 
+    async def capture(self, req: api.Capture) -> api.CaptureResult:
+        """A stop of a scan sweep: the revolutions come in (this world's perception sees the
+        pile from anywhere near it, so a sweep changes what it answers in no way)."""
+        await self.wait(0.1 * req.revolutions)
+        self.n["captures"] += 1
+        return api.CaptureResult(found=True, reason="ok", clouds=req.revolutions)
+
     async def align(self, req: api.Align) -> api.AlignResult:
         await self.wait(2.0)
         frame = self.pile if req.target == "pile" else self.marker_pose
@@ -193,16 +202,31 @@ class UgvWorld:
         return api.MoveResult(q=[0.0] * 6, tcp_pose=list(self.tcp), duration=0.0,
                               contact=contact or self.held is not None)  # fmt: skip
 
+    def _start_motion(self, what: str) -> None:
+        if self.pstop:
+            raise ProtectiveStop("arm is in protective stop; recover it first")
+        self.n["moves"] += 1
+        if self.faults.hit("pstop", self.n["moves"]):
+            self.pstop = True
+            raise ProtectiveStop(f"protective stop during {what}")
+
+    async def move_j(self, req: api.MoveJ) -> api.MoveResult:
+        """A joint-space transfer: no contact stop, and it ends where it was sent (the
+        machine sends it between poses clear of everything)."""
+        await self.wait(2.0)
+        if bool(req.q) == bool(req.pose) or len(req.q or req.pose) != 6:
+            raise ValueError("move_j: give 6 joint targets q or a 6-number TCP pose, one of them")
+        self._start_motion("move_j")
+        self.tcp = list(req.pose) if req.pose else kin.forward(req.q).tolist()
+        return self._result()
+
     async def move_l(self, req: api.MoveL) -> api.MoveResult:
         await self.wait(2.0)
         if self.pstop:
             raise ProtectiveStop("arm is in protective stop; recover it first")
         if len(req.pose) != 6:
             raise ValueError(f"move_l: pose: expected 6 numbers, got {len(req.pose)}")
-        self.n["moves"] += 1
-        if self.faults.hit("pstop", self.n["moves"]):
-            self.pstop = True
-            raise ProtectiveStop("protective stop during move_l")
+        self._start_motion("move_l")
         target = list(req.pose)
         b = self._bin_under(target)
         if req.until_contact and b is not None:

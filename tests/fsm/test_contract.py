@@ -174,6 +174,14 @@ def test_the_ugv_machine_drives_the_real_services_through_node_link(tmp_path: Pa
                     r = await m.move(down, speed=0.1)
                     assert abs(r.tcp_pose[2] - down[2]) < 0.005 and not r.contact
                     assert await m.contact_closed() is False  # the gripper/state topic
+                    # a transfer to the other side of the base goes in joint space, to a pose
+                    behind = [-down[0], -down[1], *down[2:]]
+                    r = await m.transfer(behind, speed=2.0)
+                    assert math.dist(r.tcp_pose[:3], behind[:3]) < 0.005
+                    assert math.dist((await m.arm_tcp())[:3], behind[:3]) < 0.005
+                    # a scan stop with no LiDAR running: the capture says so, in its own type
+                    c = await m.rpc(api.CAPTURE, api.Capture(revolutions=1, timeout=0.3))
+                    assert not c.found and c.clouds == 0 and "0 of 1" in c.reason
                     g = await m.rpc(api.RELEASE, api.Release())
                     assert not g.magnets
                     store.close()
