@@ -189,6 +189,7 @@ class UgvMachine(MissionMachine):
     def fault_event(self, state: str, exc: RemoteError) -> str | None:
         if exc.kind == api.PROTECTIVE_STOP:
             self.count("protective_stops")
+            self.log.warning(f"ugv: {state}: {exc.remote_message}")
             return "protective_stop"
         return None
 
