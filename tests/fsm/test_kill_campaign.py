@@ -12,9 +12,10 @@ from fsm.testbed.campaign import campaign
 
 pytestmark = pytest.mark.timeout(400)
 
-# Short missions (the orange segment; four UAV bricks) and more
+# Short missions (the orange segment, a pile scan of two stops; four UAV bricks) and more
 # faults, so that 50 kills reach (nearly) every state; the benchmark runs full missions.
-UGV = dict(mission={"segments": ["orange"]},
+SCAN = [[0.8, -0.3, 1.0, 0.0, 0.6, 0.0], [0.8, 0.3, 1.0, 0.0, 0.6, 0.0]]
+UGV = dict(mission={"segments": ["orange"], "scan_poses": SCAN},
            rates={"unusable": 0.05, "pick": 0.2, "pstop": 0.03, "block": 0.15, "slip": 0.05,
                   "marker": 0.2, "bingrip": 0.1})  # fmt: skip
 UAV = dict(mission={"bricks": 4}, rates={"grasp": 0.35, "lost": 0.1, "drop": 0.06, "wall": 0.2,
