@@ -29,7 +29,7 @@ test: lint
 	$(BIN)/python -m pytest -q tests
 
 sim: $(STAMP)
-	$(BIN)/brickwork demo --out out/sim
+	$(BIN)/brickwork sim mission --out out/sim
 
 bench: $(STAMP)
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b --json | tail -1; done

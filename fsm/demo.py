@@ -1,8 +1,8 @@
-"""`brickwork demo` (what `make sim` runs): the end-to-end demonstration the project has today.
+"""`brickwork demo`: every stage of the project on simulated data, one picture per stage.
 
-The full simulated mission (`brickwork sim mission`: both machines driving the real services
-over simulated actuators) runs but does not finish a mission yet. This runs every stage, on
-simulated data with ground truth, and writes a picture per stage: the arena, the UGV build
+The live simulated mission is `brickwork sim mission` (what `make sim` runs: both machines
+driving the real services over simulated actuators; it does not finish a whole mission yet,
+see the README's Known gaps). This runs every stage, on simulated data with ground truth, and writes a picture per stage: the arena, the UGV build
 plan, UGV LiDAR brick perception, UAV camera brick detection, tracking and wall localisation,
 and both mission machines finishing their missions through kill -9 style crashes without
 losing a brick.
@@ -206,12 +206,11 @@ def register(app: typer.Typer) -> None:
         kills: Annotated[int, typer.Option(help="Crashes injected per mission.")] = 5,
         blueprint: Annotated[Path, typer.Option(help="UGV blueprint.")] = BLUEPRINT,
     ) -> None:
-        """The end-to-end demo on simulated data (what `make sim` runs until the full mission exists)."""
+        """Every stage on simulated data with ground truth, a picture per stage."""
         out.mkdir(parents=True, exist_ok=True)
         _say(
-            "brickwork sim: the full simulated mission (`brickwork sim mission`) runs but does not "
-            "finish a mission yet, so it is not wired to `make sim`;\nrunning the end-to-end demo of "
-            f"every stage instead. Pictures go to {out}/."
+            "brickwork demo: every stage on simulated data with ground truth (the live mission is "
+            f"`brickwork sim mission`, what `make sim` runs).\nPictures go to {out}/."
         )
         stages = [
             ("arena", lambda: stage_arena(out, seed)),

@@ -1,4 +1,4 @@
-"""`make sim` runs `brickwork demo`: every stage runs, says what it did, and writes its picture."""
+"""`brickwork demo`: every stage runs, says what it did, and writes its picture."""
 
 import subprocess
 import sys
@@ -25,8 +25,8 @@ def test_demo_runs_every_stage_and_writes_pictures(tmp_path):
         timeout=220,
     )
     assert r.returncode == 0, r.stderr
-    # it says that this is the demo, not the mission
-    assert "does not finish a mission yet" in r.stdout
+    # it says that this is the per-stage demo, and where the live mission is
+    assert "every stage on simulated data" in r.stdout and "brickwork sim mission" in r.stdout
     assert "bricks lost 0, duplicated 0, placed twice 0" in r.stdout
     assert r.stdout.rstrip().endswith("done.")
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
