@@ -3,9 +3,10 @@
 Starts a router and the mission stack (`brickwork up` of configs/sim/mission_full.toml: the
 world, the simulated actuators, the real sensor/perception/planning/tracking services and
 both mission machines) as child processes, watches the machines' `bw/<robot>/fsm/state`
-topics and the world's score, prints progress, and stops at both machines `done`, at a
-machine in `failed`, at the sim-time limit, or when the stack dies. Then it writes
-`mission.json` and one state-timeline PNG per machine, stops every child (SIGTERM, SIGKILL
+topics and the world's score, prints progress, and stops when every machine has ended (`done`
+or `failed`: when one robot fails the other goes on, as a team would), at the sim-time limit,
+or when the stack or a machine's process dies. Then it writes `mission.json` and one
+state-timeline PNG per machine, stops every child (SIGTERM, SIGKILL
 after 5 s) and exits 0 only if both machines finished. `robots` runs only some of the
 machines (`--robots uav`: the whole world, the UAV's mission alone).
 
@@ -39,6 +40,8 @@ from services.sim.mission_config import ROBOTS, prepare_config
 STOP_GRACE = 5.0  # s between SIGTERM and SIGKILL
 MACHINE_STATE = "bw.fsm.MachineState"
 MACHINE = "_machine"  # child process `<robot>_machine`
+ENDED = ("done", "failed")  # a machine's final states
+STATE_GRACE = 3.0  # wall s a machine's final state may come after its process has exited
 
 
 class MissionRunError(BrickworkError):
@@ -177,6 +180,15 @@ def _state_type() -> type:
     return cls
 
 
+def all_ended(states: dict[str, str]) -> str | None:
+    """Why the run is over once every machine is `done` or `failed`; None while one works."""
+    if not all(s in ENDED for s in states.values()):
+        return None
+    if all(s == "done" for s in states.values()):
+        return "both machines done" if len(states) > 1 else "machine done"
+    return ", ".join(f"{r} machine {s}" for r, s in states.items())
+
+
 async def watch(node: Node, children: Children, progress: Progress, time_limit: float,
                 startup_timeout: float, out: TextIO) -> None:  # fmt: skip
     """Follow the machines and the score until a stop condition; sets `progress.reason`."""
@@ -188,6 +200,8 @@ async def watch(node: Node, children: Children, progress: Progress, time_limit: 
         node.spawn(_follow(sub, robot, progress, node, out), name=f"follow {robot}")
     started = time.monotonic()
     next_score = 0.0
+    said: set[str] = set()
+    dead_since: dict[str, float] = {}
     while True:
         if node.clock.started:
             progress.sim_time = node.clock.now()
@@ -196,21 +210,32 @@ async def watch(node: Node, children: Children, progress: Progress, time_limit: 
             await _update_score(node, score_key, progress)
             print(progress.line(), file=out, flush=True)
         states = {r: mach.state for r, mach in progress.machines.items()}
-        if all(s == "done" for s in states.values()):
-            progress.reason = "both machines done" if len(states) > 1 else "machine done"
+        ended = {r: s for r, s in states.items() if s in ENDED}
+        reason = all_ended(states)
+        if reason:
+            progress.reason = reason
             return
-        failed = [r for r, s in states.items() if s == "failed"]
-        if failed:
-            progress.reason = f"{failed[0]} machine failed"
-            return
+        for robot in sorted(set(ended) - said):
+            # a team goes on when one robot is out: the other's mission still scores
+            print(f"{robot} machine {ended[robot]}; the others go on", file=out, flush=True)
+            said.add(robot)
         if node.clock.started and progress.sim_time >= time_limit:
-            progress.reason = f"time limit ({time_limit:g} sim s)"
+            progress.reason = ", ".join([f"time limit ({time_limit:g} sim s)"]
+                                        + [f"{r} machine {s}" for r, s in ended.items()])  # fmt: skip
             return
         if not node.clock.started and time.monotonic() - started > startup_timeout:
             progress.reason = f"no sim clock within {startup_timeout:g} s of start"
             return
-        # a machine's process ends by itself when its mission does: fine once it is done
-        dead = [(n, c) for n, c in children.dead() if not (n.endswith(MACHINE) and c == 0)]
+        # a machine's process ends by itself when its mission does (non-zero when it failed);
+        # its last state may reach us a moment after its exit does
+        now = time.monotonic()
+        dead = []
+        for n, c in children.dead():
+            if n.endswith(MACHINE) and n.removesuffix(MACHINE) in ended:
+                continue
+            if n.endswith(MACHINE) and now - dead_since.setdefault(n, now) < STATE_GRACE:
+                continue
+            dead.append((n, c))
         if dead:
             name, code = dead[0]
             why = _tail(children.run_dir / f"{name}.log")

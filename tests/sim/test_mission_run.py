@@ -114,3 +114,15 @@ def test_robots_uav_runs_the_uav_machine_alone_in_the_whole_world(tmp_path: Path
     for bad in ("", "uav,drone"):
         with pytest.raises(ConfigError, match="--robots: expected a comma-separated list"):
             parse_robots(bad)
+
+
+def test_the_run_goes_on_while_one_machine_works_and_ends_when_all_have_ended() -> None:
+    from services.sim.mission_run import all_ended
+
+    # one robot out is not the end of the team's mission
+    assert all_ended({"ugv": "failed", "uav": "transport.place"}) is None
+    assert all_ended({"ugv": "manipulation.store", "uav": "done"}) is None
+    assert all_ended({"ugv": "failed", "uav": "done"}) == "ugv machine failed, uav machine done"
+    assert all_ended({"ugv": "failed", "uav": "failed"}) == "ugv machine failed, uav machine failed"
+    assert all_ended({"ugv": "done", "uav": "done"}) == "both machines done"
+    assert all_ended({"uav": "done"}) == "machine done"
