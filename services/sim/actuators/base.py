@@ -17,6 +17,7 @@ from runtime import ConfigError, Node, RemoteError, RpcTimeout
 from services.sim.geometry import pose, yaw_of
 from services.ugv_base.service import BaseConfig, BaseService
 
+from .elapsed import Elapsed
 from .hosted import on_robot
 from .world_link import WorldLink
 
@@ -26,16 +27,13 @@ class SimSteering:
     the velocity limit, advanced lazily from the clock whenever it is asked."""
 
     def __init__(self, now: Callable[[], float], n: int = 4, velocity_limit: float = 3.0) -> None:
-        self._now = now
+        self._elapsed = Elapsed(now)
         self.angles = np.zeros(n)
         self.goals = np.zeros(n)
         self.velocity_limit = velocity_limit
-        self._t: float | None = None
 
     def _advance(self) -> None:
-        t = self._now()
-        dt = 0.0 if self._t is None else max(0.0, t - self._t)
-        self._t = t
+        dt = self._elapsed()
         step = self.velocity_limit * dt
         self.angles += np.clip(self.goals - self.angles, -step, step)
 

@@ -19,6 +19,7 @@ from drivers.dynamixel.errors import OutOfRange
 from runtime import Node
 from services.ugv_storage.service import StorageConfig, StorageService
 
+from .elapsed import Elapsed
 from .hosted import on_robot
 
 
@@ -33,19 +34,16 @@ class SimBelts:
         speed: float,
         model: ct.Model = ct.L42_10_S300_R,
     ) -> None:
-        self._now = now
+        self._elapsed = Elapsed(now)
         self.ids = tuple(ids)
         self.speed = speed
         self.lo = model.min_position / model.pulses_per_rev * metres_per_rev
         self.hi = model.max_position / model.pulses_per_rev * metres_per_rev
         self.pos = {i: 0.0 for i in self.ids}
         self.goal = dict(self.pos)
-        self._t: float | None = None
 
     def _advance(self) -> None:
-        t = self._now()
-        dt = 0.0 if self._t is None else max(0.0, t - self._t)
-        self._t = t
+        dt = self._elapsed()
         step = self.speed * dt
         for i in self.ids:
             err = self.goal[i] - self.pos[i]
