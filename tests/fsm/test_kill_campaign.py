@@ -42,9 +42,13 @@ def test_fifty_kills_per_machine_lose_no_brick(tmp_path: Path) -> None:
         # test_machines kills in every state deterministically.
         missed = r["states_never_killed"]
         assert len(missed) <= 4, missed
-        # (and the recovery states that only a kill leaving a brick unaccounted for reaches)
+        # (and the recovery states that only a kill leaving a brick unaccounted for reaches, and
+        # a mission's last states: when the kill budget is spent before a mission gets there,
+        # nothing kills it in them; the UGV's pile scan makes its lives long)
         conditional = ("fallback.", "recover.check_wall", "recover.check_pile")
-        assert all(s.startswith(conditional) or s.endswith("swap_battery") for s in missed), missed
+        last = ("done", "locomotion.drive_to_start")
+        assert all(s.startswith(conditional) or s.endswith("swap_battery") or s in last
+                   for s in missed), missed  # fmt: skip
         print(
             r["robot"],
             "never killed in:",
